@@ -24,76 +24,68 @@ from . import _vib_core as core
 from ._backend import ensure_init
 from ._iir import sosfilt_frames_zi
 from ._ref_vibration import FeatureResult, _check_feature_args, _maps_wanted, settling_frames, warmup_frames
-from ._validate import as_frames, check_frame_size
+from ._validate import as_frames, check_frame_size, check_stream_dtype
 
 __all__ = ["VibrationFeature", "FeatureResult", "settling_frames", "warmup_frames"]
 
-# pref rows: running prefix of the current block, per signal
-_P_IMAX, _P_IMIN, _P_GMAX, _P_GMIN, _P_K, _P_G = range(6)
+#: Pixels per thread of the fused CPU kernel: 8 float32 lanes (one AVX2 register) ran faster here
+#: than 16 (2241 vs 2152 frames/s at 512x512) and compiles in a third of the time (9 s vs 30 s).
+_LANES = 8
 
 
 @functools.cache
-def _feature_kernel(NS, L, in_dtype):
-    """The fused kernel for ``NS`` sections and ``L`` lanes (windows are runtime arguments)."""
+def _feature_kernel(NS, L, in_dtype, n0, nf):
+    """The fused CPU kernel for ``NS`` sections, ``L`` lanes, input dtype and windows ``n0``, ``nf``.
+
+    Every window buffer lives in thread-local arrays for the whole chunk (copied in from and out to
+    the state ndarrays once per chunk). Taichi 1.7.4 reloads an ndarray's data pointer and shape
+    after every store to any ndarray, which turns each 16-lane store into 16 scalar stores (measured
+    here: one ndarray vector store per frame cut a 14,000 frames/s loop at 512x512 to 4,000); stores
+    to local arrays stay single SIMD stores. The raw window keeps the input's integer type (one
+    16-byte register for 16 uint8 pixels, no NaN handling in max/min), and max/min are written as
+    selects so LLVM emits plain vmaxps/vminps instead of NaN-aware ``maxnum`` sequences.
+    """
+    XT = in_dtype
     VF = core.vec(L, ti.f32)
-    VI = core.vec(L, ti.i32)
+    VX = core.vec(L, XT)
+    if XT == ti.f32:
+        x_lo, x_hi = -core.BIG, core.BIG
+    else:
+        x_lo, x_hi = 0, (255 if XT == ti.u8 else 65535)
 
     @ti.func
-    def row(m: ti.template(), r: ti.template()):
-        return ti.Vector([m[r, l] for l in ti.static(range(L))], ti.f32)
+    def xconst(c):
+        return ti.cast(ti.Vector.zero(ti.f32, L) + c, XT)
+    R0, RF = 2 * n0, 2 * nf
 
     @ti.func
-    def setrow(m: ti.template(), r: ti.template(), v):
+    def vmax(a, b):
+        return ti.select(a > b, a, b)
+
+    @ti.func
+    def vmin(a, b):
+        return ti.select(a < b, a, b)
+
+    @ti.func
+    def getr(m: ti.template(), r):
+        return ti.Vector([m[r, l] for l in ti.static(range(L))])
+
+    @ti.func
+    def setr(m: ti.template(), r, v):
         for l in ti.static(range(L)):
             m[r, l] = v[l]
 
-    @ti.func
-    def ext_step(buf: ti.template(), gi, r, pm: ti.template(), pr: ti.template(), x, j, n, IS_MAX: ti.template()):
-        # as core.ext_step, with the running prefix in a local (register) matrix
-        p = ti.max(row(pm, pr), x) if ti.static(IS_MAX) else ti.min(row(pm, pr), x)
-        out = p
-        buf[gi, r, j] = x
-        if j == n - 1:
-            acc = x
-            k = n - 2
-            while k >= 0:
-                acc = ti.max(buf[gi, r, k], acc) if ti.static(IS_MAX) else ti.min(buf[gi, r, k], acc)
-                buf[gi, r, k] = acc
-                k -= 1
-            setrow(pm, pr, ti.Vector.zero(ti.f32, L) + (-core.BIG if ti.static(IS_MAX) else core.BIG))
-        else:
-            tail = buf[gi, r, j + 1]
-            out = ti.max(tail, p) if ti.static(IS_MAX) else ti.min(tail, p)
-            setrow(pm, pr, p)
-        return out
-
-    @ti.func
-    def sum_step(buf: ti.template(), gi, r, pm: ti.template(), pr: ti.template(), v, j, n):
-        p = row(pm, pr) + v
-        out = p
-        buf[gi, r, j] = v
-        if j == n - 1:
-            acc = v
-            k = n - 2
-            while k >= 0:
-                acc = buf[gi, r, k] + acc
-                buf[gi, r, k] = acc
-                k -= 1
-            setrow(pm, pr, ti.Vector.zero(ti.f32, L))
-        else:
-            out = buf[gi, r, j + 1] + p
-            setrow(pm, pr, p)
-        return out
-
     @ti.kernel
-    def feature(frames: ti.types.ndarray(dtype=core.vec(L, in_dtype), ndim=2),  # (T, G)
+    def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G)
                 coef: ti.types.ndarray(dtype=ti.f32, ndim=2),  # (NS, 5)
                 zi: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 NS)
-                wbuf: ti.types.ndarray(dtype=VF, ndim=3),  # (G, 4, n0): I max, I min, g max, g min
-                mbuf: ti.types.ndarray(dtype=VF, ndim=3),  # (G, 2, nf): K sums, G sums
-                pref: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 6)
-                lane: ti.types.ndarray(dtype=VI, ndim=2),  # (G, 3): x, y, is-a-pixel
-                n0: ti.i32, nf: ti.i32, j0: ti.i32, jf0: ti.i32, fresh: ti.i32, valid_from: ti.i32,
+                wx: ti.types.ndarray(dtype=VX, ndim=2),  # (G, 2 n0): I max block | I min block
+                wg: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 n0): g max block | g min block
+                wm: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 nf): K sums | G sums
+                px: ti.types.ndarray(dtype=VX, ndim=2),  # (G, 2): running I max, I min of the block
+                pg: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 4): running g max, g min, K sum, G sum
+                lane: ti.types.ndarray(dtype=core.vec(L, ti.i32), ndim=2),  # (G, 3): x, y, is-a-pixel
+                j0: ti.i32, jf0: ti.i32, fresh: ti.i32, valid_from: ti.i32, nf_div: ti.f32,
                 theta1: ti.f32, theta2: ti.f32, stripe: ti.i32,
                 acc: ti.types.ndarray(dtype=ti.i32, ndim=3),  # (T, n_stripes, 3): count, sum x, sum y
                 box: ti.types.ndarray(dtype=ti.i32, ndim=2),  # (T, 4): x0, y0, -x1, -y1 (all min)
@@ -104,45 +96,111 @@ def _feature_kernel(NS, L, in_dtype):
             ly = lane[gi, 1]
             ok = lane[gi, 2]
             st = gi // stripe
-            # filter delays and running prefixes live in registers for the chunk
             z = ti.Matrix.zero(ti.f32, 2 * NS, L)
-            pm = ti.Matrix.zero(ti.f32, 6, L)
             for r in ti.static(range(2 * NS)):
-                setrow(z, r, zi[gi, r])
-            for r in ti.static(range(6)):
-                setrow(pm, r, pref[gi, r])
+                setr(z, r, zi[gi, r])
+            bx = ti.Matrix.zero(XT, R0, L)
+            bg = ti.Matrix.zero(ti.f32, R0, L)
+            bm = ti.Matrix.zero(ti.f32, RF, L)
+            pxmax = xconst(x_lo)
+            pxmin = xconst(x_hi)
+            pgmax = ti.Vector.zero(ti.f32, L) - core.BIG
+            pgmin = ti.Vector.zero(ti.f32, L) + core.BIG
+            pk = ti.Vector.zero(ti.f32, L)
+            pG = ti.Vector.zero(ti.f32, L)
+            if fresh == 0:
+                for k in range(R0):
+                    setr(bx, k, wx[gi, k])
+                    setr(bg, k, wg[gi, k])
+                for k in range(RF):
+                    setr(bm, k, wm[gi, k])
+                pxmax = px[gi, 0]
+                pxmin = px[gi, 1]
+                pgmax = pg[gi, 0]
+                pgmin = pg[gi, 1]
+                pk = pg[gi, 2]
+                pG = pg[gi, 3]
+            j = j0
+            jf = jf0
             for t in range(frames.shape[0]):
-                # block phases from t, not carried in locals: Vulkan's grid-stride loop did not reset them
-                j = (j0 + t) % n0
-                jf = (jf0 + t) % nf
-                x = ti.cast(frames[t, gi], ti.f32)
-                g = x
+                x = frames[t, gi]
+                g = ti.cast(x, ti.f32)
                 for s_ in ti.static(range(NS)):
-                    out = coef[s_, 0] * g + row(z, 2 * s_)
-                    setrow(z, 2 * s_, coef[s_, 1] * g - coef[s_, 3] * out + row(z, 2 * s_ + 1))
-                    setrow(z, 2 * s_ + 1, coef[s_, 2] * g - coef[s_, 4] * out)
+                    out = coef[s_, 0] * g + getr(z, 2 * s_)
+                    setr(z, 2 * s_, coef[s_, 1] * g - coef[s_, 3] * out + getr(z, 2 * s_ + 1))
+                    setr(z, 2 * s_ + 1, coef[s_, 2] * g - coef[s_, 4] * out)
                     g = out
                 if fresh != 0 and t == 0:
                     # history = copies of the first values; I_A = g_A = 0 there, so K and G sums are 0
-                    zero = ti.Vector.zero(ti.f32, L)
-                    core.ext_init(wbuf, gi, 0, n0, x)
-                    core.ext_init(wbuf, gi, 1, n0, x)
-                    core.ext_init(wbuf, gi, 2, n0, g)
-                    core.ext_init(wbuf, gi, 3, n0, g)
-                    core.sum_init(mbuf, gi, 0, nf, zero)
-                    core.sum_init(mbuf, gi, 1, nf, zero)
-                    setrow(pm, _P_IMAX, zero - core.BIG)
-                    setrow(pm, _P_IMIN, zero + core.BIG)
-                    setrow(pm, _P_GMAX, zero - core.BIG)
-                    setrow(pm, _P_GMIN, zero + core.BIG)
-                    setrow(pm, _P_K, zero)
-                    setrow(pm, _P_G, zero)
-                ia = (ext_step(wbuf, gi, 0, pm, _P_IMAX, x, j, n0, True)
-                      - ext_step(wbuf, gi, 1, pm, _P_IMIN, x, j, n0, False))
-                ga = (ext_step(wbuf, gi, 2, pm, _P_GMAX, g, j, n0, True)
-                      - ext_step(wbuf, gi, 3, pm, _P_GMIN, g, j, n0, False))
-                kk = sum_step(mbuf, gi, 0, pm, _P_K, ia, jf, nf) / ti.cast(nf, ti.f32)
-                gg = sum_step(mbuf, gi, 1, pm, _P_G, ga, jf, nf) / ti.cast(nf, ti.f32)
+                    for k in range(n0):
+                        setr(bx, k, x)
+                        setr(bx, n0 + k, x)
+                        setr(bg, k, g)
+                        setr(bg, n0 + k, g)
+                # trailing extrema over n0 frames (van Herk blocks, see _vib_core)
+                hx = vmax(pxmax, x)
+                lo_x = vmin(pxmin, x)
+                hg = vmax(pgmax, g)
+                lo_g = vmin(pgmin, g)
+                setr(bx, j, x)
+                setr(bx, n0 + j, x)
+                setr(bg, j, g)
+                setr(bg, n0 + j, g)
+                if j == n0 - 1:
+                    ax, ix, ag, ig = x, x, g, g
+                    k = n0 - 2
+                    while k >= 0:
+                        ax = vmax(getr(bx, k), ax)
+                        ix = vmin(getr(bx, n0 + k), ix)
+                        ag = vmax(getr(bg, k), ag)
+                        ig = vmin(getr(bg, n0 + k), ig)
+                        setr(bx, k, ax)
+                        setr(bx, n0 + k, ix)
+                        setr(bg, k, ag)
+                        setr(bg, n0 + k, ig)
+                        k -= 1
+                    pxmax = xconst(x_lo)
+                    pxmin = xconst(x_hi)
+                    pgmax = ti.Vector.zero(ti.f32, L) - core.BIG
+                    pgmin = ti.Vector.zero(ti.f32, L) + core.BIG
+                else:
+                    pxmax, pxmin, pgmax, pgmin = hx, lo_x, hg, lo_g
+                    hx = vmax(getr(bx, j + 1), hx)
+                    lo_x = vmin(getr(bx, n0 + j + 1), lo_x)
+                    hg = vmax(getr(bg, j + 1), hg)
+                    lo_g = vmin(getr(bg, n0 + j + 1), lo_g)
+                ia = ti.cast(hx - lo_x, ti.f32)
+                ga = hg - lo_g
+                # trailing sums over nf frames, the same operations as move_mean (bit-identical)
+                sk = pk + ia
+                sg = pG + ga
+                setr(bm, jf, ia)
+                setr(bm, nf + jf, ga)
+                if jf == nf - 1:
+                    ak, agg = ia, ga
+                    k = nf - 2
+                    while k >= 0:
+                        ak = getr(bm, k) + ak
+                        agg = getr(bm, nf + k) + agg
+                        setr(bm, k, ak)
+                        setr(bm, nf + k, agg)
+                        k -= 1
+                    pk = ti.Vector.zero(ti.f32, L)
+                    pG = ti.Vector.zero(ti.f32, L)
+                else:
+                    pk, pG = sk, sg
+                    sk = getr(bm, jf + 1) + sk
+                    sg = getr(bm, nf + jf + 1) + sg
+                # divide by a runtime value, as move_mean does: Taichi's fast math turns division by a
+                # compile-time constant into a multiplication by its reciprocal (last-bit differences)
+                kk = sk / nf_div
+                gg = sg / nf_div
+                j += 1
+                if j == n0:
+                    j = 0
+                jf += 1
+                if jf == nf:
+                    jf = 0
                 pos = kk > 0.0
                 ratio = ti.select(pos, gg / ti.select(pos, kk, 1.0), 0.0)
                 v = (kk > theta1) & (ratio > theta2) & ok
@@ -165,9 +223,18 @@ def _feature_kernel(NS, L, in_dtype):
                         map_f[((m * 3 + 1) * n_groups + gi) * L + l] = gg[l]
                         map_f[((m * 3 + 2) * n_groups + gi) * L + l] = ratio[l]
             for r in ti.static(range(2 * NS)):
-                zi[gi, r] = row(z, r)
-            for r in ti.static(range(6)):
-                pref[gi, r] = row(pm, r)
+                zi[gi, r] = getr(z, r)
+            for k in range(R0):
+                wx[gi, k] = getr(bx, k)
+                wg[gi, k] = getr(bg, k)
+            for k in range(RF):
+                wm[gi, k] = getr(bm, k)
+            px[gi, 0] = pxmax
+            px[gi, 1] = pxmin
+            pg[gi, 0] = pgmax
+            pg[gi, 1] = pgmin
+            pg[gi, 2] = pk
+            pg[gi, 3] = pG
 
     return feature
 
@@ -218,7 +285,7 @@ class VibrationFeature:
         """Forget the stream: the next chunk starts a new one (state buffers are kept for reuse)."""
         self.frames_seen = 0
 
-    def _allocate(self, L):
+    def _allocate(self, L, dtype):
         H, W = self.frame_shape
         P = H * W
         G = core.n_groups(P, L)
@@ -229,12 +296,15 @@ class VibrationFeature:
         stripe = max(1, (2**30) // (L * max(H, W)))
         n_stripes = -(-G // stripe)
         mk = ti.Vector.ndarray
+        xt = core.ti_dtype(dtype)
         st = {
-            "L": L, "G": G, "stripe": stripe, "n_stripes": n_stripes,
+            "L": L, "G": G, "stripe": stripe, "n_stripes": n_stripes, "dtype": np.dtype(dtype),
             "zi": mk(L, ti.f32, shape=(G, 2 * ns)),
-            "wbuf": mk(L, ti.f32, shape=(G, 4, self.n0)),
-            "mbuf": mk(L, ti.f32, shape=(G, 2, self.nf)),
-            "pref": mk(L, ti.f32, shape=(G, 6)),
+            "wx": mk(L, xt, shape=(G, 2 * self.n0)),
+            "wg": mk(L, ti.f32, shape=(G, 2 * self.n0)),
+            "wm": mk(L, ti.f32, shape=(G, 2 * self.nf)),
+            "px": mk(L, xt, shape=(G, 2)),
+            "pg": mk(L, ti.f32, shape=(G, 4)),
             "lane": mk(L, ti.i32, shape=(G, 3)),
             "dummy_f": ti.ndarray(ti.f32, shape=(1,)),
         }
@@ -281,6 +351,8 @@ class VibrationFeature:
         """
         frames = as_frames(frames)
         check_frame_size(frames, self.frame_shape)
+        check_stream_dtype(frames, self._stream_dtype if self.frames_seen else None)
+        self._stream_dtype = frames.dtype
         arch = ensure_init()
         if arch != "cpu":
             return self._process_staged(frames, maps)
@@ -292,12 +364,12 @@ class VibrationFeature:
                       for name in ("frame", "count", "cx", "cy", "x0", "y0", "x1", "y1", "valid")}
             return FeatureResult(**merged, maps={k: v for r in parts for k, v in r.maps.items()})
         H, W = self.frame_shape
-        L = core.lanes()
-        if self._state is None:
-            self._allocate(L)
+        L = _LANES
+        first = self.frames_seen
+        if self._state is None or self._state["dtype"] != frames.dtype:
+            self._allocate(L, frames.dtype)  # a new stream (the dtype check above) of another dtype
         st = self._state
         G = st["G"]
-        first = self.frames_seen
         fresh = 1 if first == 0 else 0
         if fresh:
             zi = sosfilt_frames_zi(self.sos, frames[0])
@@ -309,9 +381,7 @@ class VibrationFeature:
         acc = np.zeros((T, st["n_stripes"], 3), np.int32)
         box = np.full((T, 4), core.BIG_I, np.int32)
         valid_from = max(0, min(T, self.warmup - first))
-        if frames.dtype == np.uint16:
-            fr = fr.astype(np.float32)  # exact; saves compiling a third variant of the big kernel
-        kern = _feature_kernel(self.sos.shape[0], L, core.ti_dtype(fr.dtype))
+        kern = _feature_kernel(self.sos.shape[0], L, core.ti_dtype(fr.dtype), self.n0, self.nf)
         # outputs as Taichi ndarrays: on Vulkan, numpy outputs past the first few array arguments came
         # back as garbage here (lavapipe), device arrays read back with to_numpy() are right
         dev = {}
@@ -322,8 +392,8 @@ class VibrationFeature:
             dev["mf"] = ti.ndarray(ti.f32, shape=(len(want) * 3 * G * L,))
         else:
             dev["mf"] = st["dummy_f"]
-        kern(fr, self._coef, st["zi"], st["wbuf"], st["mbuf"], st["pref"], st["lane"],
-             self.n0, self.nf, first % self.n0, first % self.nf, fresh, valid_from,
+        kern(fr, self._coef, st["zi"], st["wx"], st["wg"], st["wm"], st["px"], st["pg"], st["lane"],
+             first % self.n0, first % self.nf, fresh, valid_from, np.float32(self.nf),
              np.float32(self.theta1), np.float32(self.theta2), st["stripe"],
              dev["acc"], dev["box"], dev["slot"], dev["mf"])
         acc, box = dev["acc"].to_numpy(), dev["box"].to_numpy()

@@ -22,7 +22,7 @@ import numpy as np
 import scipy.ndimage as ndi
 import scipy.signal as signal
 
-from ._validate import as_frames, check_finite_scalar, check_frame_size, check_sos, check_state_shape, check_window
+from ._validate import as_frames, check_finite_scalar, check_frame_size, check_sos, check_stream_dtype, check_state_shape, check_window
 
 __all__ = [
     "sosfilt_frames",
@@ -393,6 +393,8 @@ class VibrationFeature:
         """
         frames = as_frames(frames)
         check_frame_size(frames, self.frame_shape)
+        check_stream_dtype(frames, self._stream_dtype if self.frames_seen else None)
+        self._stream_dtype = frames.dtype
         T = frames.shape[0]
         first = self.frames_seen
         if self._zi is None:

@@ -111,6 +111,13 @@ def check_frame_size(frames, frame_shape):
                          f"got {frames.shape[1:]}")
 
 
+def check_stream_dtype(frames, stream_dtype):
+    """A chunk of a stream must have the dtype of the stream's first chunk (``None``: no chunk yet)."""
+    if stream_dtype is not None and frames.dtype != stream_dtype:
+        raise TypeError(f"this stream's frames are {np.dtype(stream_dtype)}; got a chunk of {frames.dtype} "
+                        "(call reset() to start a new stream)")
+
+
 def check_finite_scalar(x, name, lo=None, hi=None):
     """A finite real number within ``[lo, hi]`` where given."""
     if isinstance(x, bool) or not isinstance(x, numbers.Real) or not np.isfinite(x):

@@ -171,7 +171,15 @@ def test_bad_input_is_a_clear_error(arch):
     bad[2, 1, 1] = np.inf
     with pytest.raises(ValueError, match="must be finite"):
         feat.process(bad)
-    assert feat.frames_seen == 20  # rejected chunks leave the stream alone
+    with pytest.raises(TypeError, match="stream's frames are uint8; got a chunk of float32"):
+        feat.process(frames.astype(np.float32))
+    twin = ref.VibrationFeature(SOS2, (6, 7), 18, 72, 30, 0.5)
+    twin.process(frames)
+    with pytest.raises(TypeError, match="stream's frames are uint8; got a chunk of float32"):
+        twin.process(frames.astype(np.float32))
+    assert feat.frames_seen == twin.frames_seen == 20  # rejected chunks leave the stream alone
+    feat.reset()
+    assert feat.process(frames.astype(np.float32)).frame[0] == 0  # a new stream may change dtype
     with pytest.raises(ValueError, match="n0 must be >= 1"):
         kernels.VibrationFeature(SOS2, (6, 7), 0, 72, 30, 0.5)
     with pytest.raises(ValueError, match="sos must have shape"):
