@@ -15,6 +15,7 @@ Public helper: :func:`fft` (batched 1-D transforms of the last axis, used by the
 stand-alone utility); :func:`stages_func` and :func:`twiddles` are what the correlation kernels use.
 """
 
+import contextlib
 import functools
 
 import numpy as np
@@ -22,7 +23,7 @@ import taichi as ti
 
 from ._backend import ensure_init
 
-__all__ = ["fft", "twiddles", "stages_func", "plan", "is_pow2", "next_pow2", "is_fft_size", "next_fft_size"]
+__all__ = ["fft", "twiddles", "stages_func", "vector_scratch", "vector_codegen", "plan", "is_pow2", "next_pow2", "is_fft_size", "next_fft_size"]
 
 
 _SIN60 = float(np.sin(np.pi / 3))
@@ -91,20 +92,23 @@ def next_fft_size(n, multiple=1):
 
 
 @functools.lru_cache(maxsize=None)
-def stages_func(n, lanes, inverse, start):
+def stages_func(n, lanes, inverse, start, vector=False):
     """A ``ti.func(S, wkr, twr, twi)`` running all stages of a length-``n`` transform.
 
     ``S`` is a flat float32 ndarray (:func:`scratch`), ``4 * n * lanes`` values per worker: two
     halves, each the real parts then the imaginary parts of ``n`` elements of ``lanes`` contiguous
-    lanes (flat indexing keeps the address arithmetic simple). The data starts in half ``start``
+    lanes (flat indexing keeps the address arithmetic simple). With ``vector=True`` the same layout
+    is held as ``4 * n`` elements of ``lanes``-vectors per worker (:func:`vector_scratch`): the
+    butterflies are then vector operations, and a kernel compiled under :func:`vector_codegen`
+    loads and stores each as one SIMD instruction. The data starts in half ``start``
     and ends in half :func:`end_half` ``(n, start)``. ``twr``/``twi`` are the ``n`` forward
     twiddles of :func:`twiddles`.
     Radix-4 stages while 4 divides the span, then radix-2 and radix-3 ones (:func:`plan`): fewer
     passes over the scratch than radix-2.
     """
-    L = lanes
-    half_len = n * L  # offset of the imaginary parts
-    blk = 2 * n * L  # one half: real parts then imaginary parts
+    E = 1 if vector else lanes  # scratch elements per complex lane group
+    half_len = n * E  # offset of the imaginary parts
+    blk = 2 * n * E  # one half: real parts then imaginary parts
     sign = -1.0 if inverse else 1.0  # inverse: conjugate twiddles, and -i for +i
     stages = plan(n)
 
@@ -116,7 +120,7 @@ def stages_func(n, lanes, inverse, start):
             src = ti.static(((start + si) % 2) * blk)
             dst = ti.static((1 - (start + si) % 2) * blk)
             step = ti.static(n // span)  # twiddle index step
-            sl = ti.static(stride * L)
+            sl = ti.static(stride * E)
             if ti.static(r == 4):
                 n1 = ti.static(span // 4)
                 for p in range(n1):
@@ -144,7 +148,7 @@ def stages_func(n, lanes, inverse, start):
                         bpdr = br + dr
                         bpdi = bi + di
                         # j (b - d), with j = +i forward and -i inverse
-                        jr = -(bi - di) * sign
+                        jr = (di - bi) * sign  # not -(bi - di): unary minus on vectors crashes LLVM codegen without scalarisation
                         ji = (br - dr) * sign
                         S[b0 + io + ql] = apcr + bpdr
                         S[b0 + half_len + io + ql] = apci + bpdi
@@ -256,6 +260,32 @@ def _fft_kernel(n, lanes, inverse):
 def scratch(workers, n, lanes):
     """The flat float32 scratch array ``(workers * 4 * n * lanes,)`` of :func:`stages_func`."""
     return ti.ndarray(ti.f32, shape=(workers * 4 * n * lanes,))
+
+
+def vector_scratch(workers, n, lanes):
+    """The scratch of :func:`stages_func` with ``vector=True``: ``(workers * 4 * n,)`` ``lanes``-vectors."""
+    return ti.Vector.ndarray(lanes, ti.f32, shape=(workers * 4 * n,))
+
+
+@contextlib.contextmanager
+def vector_codegen():
+    """Compile the kernels first launched inside this block with Taichi's matrix scalarisation off.
+
+    Taichi 1.7.4 splits every vector store into scalar stores and reloads the ndarray's data pointer
+    after each (it cannot tell that the store does not overwrite the kernel's argument buffer), so
+    LLVM cannot merge them back into one SIMD store. With ``real_matrix_scalarize`` off a vector
+    store into a vector-typed ndarray is one SIMD store: a radix-2 butterfly loop on 8 lanes ran
+    3.4x faster here. The setting is read when a kernel compiles, so it is switched only around
+    launches of kernels written for it (CPU only: they avoid vector casts from integer types,
+    which crash that code path in 1.7.4).
+    """
+    cfg = ti.lang.impl.current_cfg()
+    old = cfg.real_matrix_scalarize
+    cfg.real_matrix_scalarize = False
+    try:
+        yield
+    finally:
+        cfg.real_matrix_scalarize = old
 
 
 def workers_for(items):

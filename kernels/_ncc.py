@@ -30,6 +30,7 @@ module computes them with Taichi kernels:
   tracker pays only the per-frame transforms.
 """
 
+import contextlib
 import functools
 import math
 
@@ -379,6 +380,157 @@ def _rows_inv_kernel(N1, L):
     return k
 
 
+# CPU forms of the three FFT kernels: the scratch holds L-vectors (one SIMD register each) and the
+# kernels are compiled under _fft.vector_codegen(), so the butterflies load and store whole vectors.
+# Same layout and arithmetic as the scalar forms above, in vector units.
+@functools.lru_cache(maxsize=None)
+def _rows_fwd_kernel_v(N1, L):
+    run = _fft.stages_func(N1, L, False, 0, vector=True)
+    fin = _fft.end_half(N1, 0) * 2 * N1
+    VS = ti.types.ndarray(dtype=ti.types.vector(L, ti.f32), ndim=1)
+
+    @ti.kernel
+    def k(img: ti.types.ndarray(ndim=4), mu: arr1f, Zre: arr3f, Zim: arr3f, S: VS,
+          twr: arr1f, twi: arr1f, T: ti.i32, H: ti.i32, C: ti.i32, Wa: ti.i32, xb: ti.i32, Wb: ti.i32,
+          workers: ti.i32):
+        G = (H + L - 1) // L
+        items = T * C * G
+        for wkr in range(workers):
+            it = wkr
+            while it < items:
+                p = it // G
+                y0 = (it % G) * L
+                sb = wkr * 4 * N1
+                t = p // C
+                c = p % C
+                m = mu[c]
+                for x in range(Wb):
+                    S[sb + x] = ti.Vector([ti.cast(img[t, ti.min(y0 + l, H - 1), x, c], ti.f32) - m
+                                           for l in ti.static(range(L))])
+                    S[sb + N1 + x] = ti.Vector([ti.cast(img[t, ti.min(y0 + l, H - 1), xb + x, c], ti.f32) - m
+                                                for l in ti.static(range(L))])
+                for x in range(Wb, Wa):
+                    S[sb + x] = ti.Vector([ti.cast(img[t, ti.min(y0 + l, H - 1), x, c], ti.f32) - m
+                                           for l in ti.static(range(L))])
+                    S[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
+                for x in range(Wa, N1):
+                    S[sb + x] = ti.Vector.zero(ti.f32, L)
+                    S[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
+                run(S, wkr, twr, twi)
+                for x in range(N1):
+                    a = S[sb + fin + x]
+                    b = S[sb + N1 + fin + x]
+                    for l in ti.static(range(L)):
+                        if y0 + l < H:
+                            Zre[p, y0 + l, x] = a[l]
+                            Zim[p, y0 + l, x] = b[l]
+                it += workers
+
+    return k
+
+
+@functools.lru_cache(maxsize=None)
+def _cols_kernel_v(N0, N1, template_mode, L):
+    fwd = _fft.stages_func(N0, L, False, 0, vector=True)
+    mid = _fft.end_half(N0, 0)
+    inv = _fft.stages_func(N0, L, True, mid, vector=True)
+    fin = _fft.end_half(N0, mid)
+    mid_off = mid * 2 * N0
+    fin_off = fin * 2 * N0
+    VS = ti.types.ndarray(dtype=ti.types.vector(L, ti.f32), ndim=1)
+
+    @ti.kernel
+    def k(Zre: arr3f, Zim: arr3f, Tre: arr3f, Tim: arr3f, S: VS,
+          twr: arr1f, twi: arr1f, P: ti.i32, C: ti.i32, Hsrc: ti.i32, oh: ti.i32, scale: ti.f32,
+          workers: ti.i32):
+        G = N1 // L
+        items = P * G
+        for wkr in range(workers):
+            it = wkr
+            while it < items:
+                p = it // G
+                k0 = (it % G) * L
+                sb = wkr * 4 * N0
+                c = p % C
+                for r in range(Hsrc):
+                    S[sb + r] = ti.Vector([Zre[p, r, k0 + l] for l in ti.static(range(L))])
+                    S[sb + N0 + r] = ti.Vector([Zim[p, r, k0 + l] for l in ti.static(range(L))])
+                for r in range(Hsrc, N0):
+                    S[sb + r] = ti.Vector.zero(ti.f32, L)
+                    S[sb + N0 + r] = ti.Vector.zero(ti.f32, L)
+                fwd(S, wkr, twr, twi)
+                if ti.static(template_mode):
+                    for r in range(N0):
+                        a = S[sb + mid_off + r] * scale
+                        b = S[sb + N0 + mid_off + r] * scale
+                        for l in ti.static(range(L)):
+                            Tre[c, r, k0 + l] = a[l]
+                            Tim[c, r, k0 + l] = b[l]
+                else:
+                    for r in range(N0):
+                        a = S[sb + mid_off + r]
+                        b = S[sb + N0 + mid_off + r]
+                        u = ti.Vector([Tre[c, r, k0 + l] for l in ti.static(range(L))])
+                        v = ti.Vector([Tim[c, r, k0 + l] for l in ti.static(range(L))])
+                        # (a + ib) * (u - iv)
+                        S[sb + mid_off + r] = a * u + b * v
+                        S[sb + N0 + mid_off + r] = b * u - a * v
+                    inv(S, wkr, twr, twi)
+                    for r in range(oh):
+                        a = S[sb + fin_off + r]
+                        b = S[sb + N0 + fin_off + r]
+                        for l in ti.static(range(L)):
+                            Zre[p, r, k0 + l] = a[l]
+                            Zim[p, r, k0 + l] = b[l]
+                it += workers
+
+    return k
+
+
+@functools.lru_cache(maxsize=None)
+def _rows_inv_kernel_v(N1, L):
+    run = _fft.stages_func(N1, L, True, 0, vector=True)
+    fin = _fft.end_half(N1, 0) * 2 * N1
+    VS = ti.types.ndarray(dtype=ti.types.vector(L, ti.f32), ndim=1)
+
+    @ti.kernel
+    def k(Zre: arr3f, Zim: arr3f, S: VS, twr: arr1f, twi: arr1f, inv: arr3f, rinv: arr1f,
+          out: arr3f, T: ti.i32, C: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32):
+        G = (oh + L - 1) // L
+        items = T * G
+        inv_c = 1.0 / C
+        for wkr in range(workers):
+            it = wkr
+            while it < items:
+                t = it // G
+                y0 = (it % G) * L
+                sb = wkr * 4 * N1
+                for c in range(C):
+                    p = t * C + c
+                    rc = rinv[c]
+                    for x in range(N1):
+                        S[sb + x] = ti.Vector([Zre[p, ti.min(y0 + l, oh - 1), x] for l in ti.static(range(L))])
+                        S[sb + N1 + x] = ti.Vector([Zim[p, ti.min(y0 + l, oh - 1), x] for l in ti.static(range(L))])
+                    run(S, wkr, twr, twi)
+                    for x in range(ow):
+                        num = ti.Vector.zero(ti.f32, L)
+                        if x < owa:
+                            num = S[sb + fin + x]
+                        else:
+                            num = S[sb + N1 + fin + (x - owa)]
+                        for l in ti.static(range(L)):
+                            y = y0 + l
+                            if y < oh:
+                                s = ti.math.clamp(num[l] * inv[p, y, x] * rc, -1.0, 1.0) * inv_c
+                                if c == 0:
+                                    out[t, y, x] = s
+                                else:
+                                    out[t, y, x] += s
+                it += workers
+
+    return k
+
+
 # --------------------------------------------------------------------------- statistics
 @ti.kernel
 def _stats_kernel(s: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
@@ -534,6 +686,7 @@ class TemplateMatcher:
         self._tz = np.ascontiguousarray(zero.transpose(2, 0, 1), dtype=np.float32)  # (C, h, w)
         self._bufs = {}
         self._L = _lanes()
+        self._vec = current_arch() == "cpu"  # vector-scratch FFT kernels (see _fft.vector_codegen)
         if not np.any(self._rinv):  # every channel of the template is flat: the surface is all 0
             self.method = "constant"
         if _shared:
@@ -565,8 +718,23 @@ class TemplateMatcher:
         while len(_WORKSPACES) > 4:
             _WORKSPACES.pop(next(iter(_WORKSPACES)))
 
-    def _scratch(self, name, workers, n):  # see _fft.scratch
+    def _scratch(self, name, workers, n):  # see _fft.scratch / _fft.vector_scratch
+        if self._vec:
+            key = (name, workers, n, "vec")
+            b = self._bufs.get(key)
+            if b is None:
+                b = self._bufs[key] = _fft.vector_scratch(workers, n, self._L)
+            return b
         return self._buf(name, ti.f32, (workers * 4 * n * self._L,))
+
+    def _fft_kernels(self, template_mode=False):
+        """(rows forward, columns, rows inverse) kernels and the context to launch them in."""
+        g, L = self._g, self._L
+        if self._vec:
+            return (_rows_fwd_kernel_v(g["N1"], L), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
+                    _rows_inv_kernel_v(g["N1"], L), _fft.vector_codegen())
+        return (_rows_fwd_kernel(g["N1"], L), _cols_kernel(g["N0"], g["N1"], template_mode, L),
+                _rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
 
     def _prepare_fft(self):
         g = _fft_geometry(self._H, self._W, self._h, self._w)
@@ -583,11 +751,12 @@ class TemplateMatcher:
         G1 = (h + L - 1) // L
         wk = _workers(C * G1)
         S = self._scratch("t1", wk, N1)
-        _rows_fwd_kernel(N1, L)(timg, self._mu, Zre, Zim, S, *self._tw1, 1, h, C, w, 0, 0, wk)
-        wk = _workers(C * (N1 // L))
-        S = self._scratch("t2", wk, N0)
-        _cols_kernel(N0, N1, True, L)(Zre, Zim, self._Tre, self._Tim, S, *self._tw0, C, C, h, 0,
-                                   1.0 / (N0 * N1), wk)
+        wk2 = _workers(C * (N1 // L))
+        S2 = self._scratch("t2", wk2, N0)
+        rows_fwd, cols, _, ctx = self._fft_kernels(template_mode=True)
+        with ctx:
+            rows_fwd(timg, self._mu, Zre, Zim, S, *self._tw1, 1, h, C, w, 0, 0, wk)
+            cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, C, C, h, 0, 1.0 / (N0 * N1), wk2)
 
     # ---------------------------------------------------------------- matching
     def _check(self, image):
@@ -662,14 +831,15 @@ class TemplateMatcher:
         L = self._L
         wk1 = _workers(P * ((H + L - 1) // L))
         S1 = self._scratch("s1", wk1, N1)
-        _rows_fwd_kernel(N1, L)(frames, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"],
-                             g["Wb"], wk1)
         wk2 = _workers(P * (N1 // L))
         S2 = self._scratch("s2", wk2, N0)
-        _cols_kernel(N0, N1, False, L)(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
         wk3 = _workers(Tn * ((oh + L - 1) // L))
         S3 = self._scratch("s3", wk3, N1)
-        _rows_inv_kernel(N1, L)(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
+        rows_fwd, cols, rows_inv, ctx = self._fft_kernels()
+        with ctx:
+            rows_fwd(frames, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
+            cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
+            rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
 
     def stats(self, image, region=None):
         """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`)."""
