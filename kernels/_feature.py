@@ -28,6 +28,12 @@ from ._validate import as_frames, check_frame_size, check_stream_dtype
 
 __all__ = ["VibrationFeature", "FeatureResult", "settling_frames", "warmup_frames"]
 
+def _int_k(dtype, nf):
+    """Whether the kernel keeps K's window as integers (see ``INT_K`` in :func:`_feature_kernel`)."""
+    dtype = np.dtype(dtype)
+    return dtype != np.float32 and nf * np.iinfo(dtype).max < 2**24
+
+
 #: Pixels per thread of the fused CPU kernel: 8 float32 lanes (one AVX2 register) ran faster here
 #: than 16 (2241 vs 2152 frames/s at 512x512) and compiles in a third of the time (9 s vs 30 s).
 _LANES = 8
@@ -56,7 +62,13 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
     @ti.func
     def xconst(c):
         return ti.cast(ti.Vector.zero(ti.f32, L) + c, XT)
-    R0, RF = 2 * n0, 2 * nf
+    # Integer input: I_A is an integer of the input type, so K's window keeps a ring of I_A in that
+    # type and an exact int32 running sum (a quarter of the float state; equal to move_mean's float32
+    # sums, which are exact while nf * max < 2^24). Otherwise K uses the float block sums like G.
+    INT_K = XT != ti.f32 and nf * x_hi < 2**24
+    KR = nf if INT_K else 1  # rows of the I_A ring
+    GOFF = 0 if INT_K else nf  # first row of G's block sums in bm
+    R0, RF = 2 * n0, (nf if INT_K else 2 * nf)
 
     @ti.func
     def vmax(a, b):
@@ -76,22 +88,23 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
             m[r, l] = v[l]
 
     @ti.kernel
-    def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G)
+    def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G' >= G)
                 coef: ti.types.ndarray(dtype=ti.f32, ndim=2),  # (NS, 5)
                 zi: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 NS)
                 wx: ti.types.ndarray(dtype=VX, ndim=2),  # (G, 2 n0): I max block | I min block
                 wg: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 n0): g max block | g min block
-                wm: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 nf): K sums | G sums
+                wm: ti.types.ndarray(dtype=VF, ndim=2),  # (G, RF): [K sums |] G sums
+                wk: ti.types.ndarray(dtype=VX, ndim=2),  # (G, KR): ring of I_A (integer input)
                 px: ti.types.ndarray(dtype=VX, ndim=2),  # (G, 2): running I max, I min of the block
-                pg: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 4): running g max, g min, K sum, G sum
+                pg: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 4): running g max, g min, K sum*, G sum
                 lane: ti.types.ndarray(dtype=core.vec(L, ti.i32), ndim=2),  # (G, 3): x, y, is-a-pixel
-                j0: ti.i32, jf0: ti.i32, fresh: ti.i32, valid_from: ti.i32, nf_div: ti.f32,
+                n_g: ti.i32, j0: ti.i32, jf0: ti.i32, fresh: ti.i32, valid_from: ti.i32, nf_div: ti.f32,
                 theta1: ti.f32, theta2: ti.f32, stripe: ti.i32,
                 acc: ti.types.ndarray(dtype=ti.i32, ndim=3),  # (T, n_stripes, 3): count, sum x, sum y
                 box: ti.types.ndarray(dtype=ti.i32, ndim=2),  # (T, 4): x0, y0, -x1, -y1 (all min)
                 map_slot: ti.types.ndarray(dtype=ti.i32, ndim=1),  # (T,) map index or -1
                 map_f: ti.types.ndarray(dtype=ti.f32, ndim=1)):  # flat (M, 3, G, L): K, G, ratio
-        for gi in range(frames.shape[1]):
+        for gi in range(n_g):
             lx = lane[gi, 0]
             ly = lane[gi, 1]
             ok = lane[gi, 2]
@@ -102,6 +115,7 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
             bx = ti.Matrix.zero(XT, R0, L)
             bg = ti.Matrix.zero(ti.f32, R0, L)
             bm = ti.Matrix.zero(ti.f32, RF, L)
+            bk = ti.Matrix.zero(XT, KR, L)
             pxmax = xconst(x_lo)
             pxmin = xconst(x_hi)
             pgmax = ti.Vector.zero(ti.f32, L) - core.BIG
@@ -114,12 +128,17 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                     setr(bg, k, wg[gi, k])
                 for k in range(RF):
                     setr(bm, k, wm[gi, k])
+                if ti.static(INT_K):
+                    for k in range(KR):
+                        setr(bk, k, wk[gi, k])
                 pxmax = px[gi, 0]
                 pxmin = px[gi, 1]
                 pgmax = pg[gi, 0]
                 pgmin = pg[gi, 1]
                 pk = pg[gi, 2]
                 pG = pg[gi, 3]
+            # * with INT_K the K slot holds the exact integer running sum (exact in float32 too)
+            sKi = ti.cast(pk, ti.i32)
             j = j0
             jf = jf0
             for t in range(frames.shape[0]):
@@ -169,28 +188,39 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                     lo_x = vmin(getr(bx, n0 + j + 1), lo_x)
                     hg = vmax(getr(bg, j + 1), hg)
                     lo_g = vmin(getr(bg, n0 + j + 1), lo_g)
-                ia = ti.cast(hx - lo_x, ti.f32)
                 ga = hg - lo_g
+                sk = ti.Vector.zero(ti.f32, L)
+                if ti.static(INT_K):
+                    ia_x = hx - lo_x
+                    sKi = sKi + ti.cast(ia_x, ti.i32) - ti.cast(getr(bk, jf), ti.i32)
+                    setr(bk, jf, ia_x)
+                    sk = ti.cast(sKi, ti.f32)
                 # trailing sums over nf frames, the same operations as move_mean (bit-identical)
-                sk = pk + ia
+                ia = ti.cast(hx - lo_x, ti.f32)
+                if ti.static(not INT_K):
+                    sk = pk + ia
+                    setr(bm, jf, ia)
                 sg = pG + ga
-                setr(bm, jf, ia)
-                setr(bm, nf + jf, ga)
+                setr(bm, GOFF + jf, ga)
                 if jf == nf - 1:
                     ak, agg = ia, ga
                     k = nf - 2
                     while k >= 0:
-                        ak = getr(bm, k) + ak
-                        agg = getr(bm, nf + k) + agg
-                        setr(bm, k, ak)
-                        setr(bm, nf + k, agg)
+                        if ti.static(not INT_K):
+                            ak = getr(bm, k) + ak
+                            setr(bm, k, ak)
+                        agg = getr(bm, GOFF + k) + agg
+                        setr(bm, GOFF + k, agg)
                         k -= 1
-                    pk = ti.Vector.zero(ti.f32, L)
+                    if ti.static(not INT_K):
+                        pk = ti.Vector.zero(ti.f32, L)
                     pG = ti.Vector.zero(ti.f32, L)
                 else:
-                    pk, pG = sk, sg
-                    sk = getr(bm, jf + 1) + sk
-                    sg = getr(bm, nf + jf + 1) + sg
+                    if ti.static(not INT_K):
+                        pk = sk
+                        sk = getr(bm, jf + 1) + sk
+                    pG = sg
+                    sg = getr(bm, GOFF + jf + 1) + sg
                 # divide by a runtime value, as move_mean does: Taichi's fast math turns division by a
                 # compile-time constant into a multiplication by its reciprocal (last-bit differences)
                 kk = sk / nf_div
@@ -217,7 +247,7 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                     ti.atomic_min(box[t, 3], ti.select(v, -ly, core.BIG_I).min())
                 m = map_slot[t]
                 if m >= 0:
-                    n_groups = frames.shape[1]
+                    n_groups = n_g
                     for l in ti.static(range(L)):
                         map_f[((m * 3 + 0) * n_groups + gi) * L + l] = kk[l]
                         map_f[((m * 3 + 1) * n_groups + gi) * L + l] = gg[l]
@@ -229,6 +259,10 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                 wg[gi, k] = getr(bg, k)
             for k in range(RF):
                 wm[gi, k] = getr(bm, k)
+            if ti.static(INT_K):
+                for k in range(KR):
+                    wk[gi, k] = getr(bk, k)
+                pk = ti.cast(sKi, ti.f32)
             px[gi, 0] = pxmax
             px[gi, 1] = pxmin
             pg[gi, 0] = pgmax
@@ -237,6 +271,46 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
             pg[gi, 3] = pG
 
     return feature
+
+
+@functools.lru_cache(maxsize=64)
+def _group_padding(row_bytes, unit):
+    """Bytes to add to a frame of ``row_bytes`` so that 64 consecutive frames' reads at one offset fall
+    in (nearly) 64 different L1 sets (4 KiB period, 64-byte lines); 0 when they already do."""
+    def sets(b):
+        return len({(t * b) % 4096 // 64 for t in range(64)})
+    if row_bytes < 4096 or sets(row_bytes) >= 48:
+        return 0
+    return next(p for p in range(unit, 4096 + unit, unit) if sets(row_bytes + p) >= 60)
+
+
+def _padded_groups(frames, L, buf=None):
+    """``(T, H, W)`` -> ``(T, G', L)`` pixel groups, ``G' >= G``, with a frame stride that does not alias.
+
+    The kernel reads one ``L``-pixel group from every frame of the chunk in turn. When a frame's size
+    is a multiple of 4096 bytes (512x512 uint8, 640x480, ...) those reads all fall in the same few
+    cache sets and can evict each other before the next group (the same cache lines) needs them:
+    measured here at 512x512, the same kernel ran from 1,900 to 2,550 frames/s between processes
+    without padding, and at a steady ~2,600 (kernel only) with it. A few padding groups per frame
+    spread the reads over the sets; they are left uninitialised, since the kernel reads only the
+    first ``G`` groups. ``buf`` (a previous return value of the same shape) is reused when given:
+    a fresh 67 MB buffer per 256-frame 512x512 chunk costs twice the copy in page faults.
+    """
+    T = frames.shape[0]
+    P = frames.shape[1] * frames.shape[2]
+    G = core.n_groups(P, L)
+    unit = L * frames.dtype.itemsize
+    pad = _group_padding(G * unit, unit)
+    if pad == 0:
+        return core.to_groups(frames, L)
+    Gp = G + pad // unit
+    if buf is None or buf.shape != (T, Gp, L) or buf.dtype != frames.dtype:
+        buf = np.empty((T, Gp, L), frames.dtype)
+    flat = buf.reshape(T, Gp * L)
+    flat[:, :P] = frames.reshape(T, P)
+    if P < G * L:
+        flat[:, P:G * L] = flat[:, P - 1:P]  # the last group's padding lanes repeat the last pixel
+    return buf
 
 
 class VibrationFeature:
@@ -297,16 +371,17 @@ class VibrationFeature:
         n_stripes = -(-G // stripe)
         mk = ti.Vector.ndarray
         xt = core.ti_dtype(dtype)
+        int_k = _int_k(dtype, self.nf)
         st = {
             "L": L, "G": G, "stripe": stripe, "n_stripes": n_stripes, "dtype": np.dtype(dtype),
             "zi": mk(L, ti.f32, shape=(G, 2 * ns)),
             "wx": mk(L, xt, shape=(G, 2 * self.n0)),
             "wg": mk(L, ti.f32, shape=(G, 2 * self.n0)),
-            "wm": mk(L, ti.f32, shape=(G, 2 * self.nf)),
+            "wm": mk(L, ti.f32, shape=(G, self.nf if int_k else 2 * self.nf)),
+            "wk": mk(L, xt, shape=(G, self.nf if int_k else 1)),
             "px": mk(L, xt, shape=(G, 2)),
             "pg": mk(L, ti.f32, shape=(G, 4)),
             "lane": mk(L, ti.i32, shape=(G, 3)),
-            "dummy_f": ti.ndarray(ti.f32, shape=(1,)),
         }
         st["lane"].from_numpy(lane)
         self._state = st
@@ -374,7 +449,9 @@ class VibrationFeature:
         if fresh:
             zi = sosfilt_frames_zi(self.sos, frames[0])
             st["zi"].from_numpy(core.state_to_groups(zi, L).reshape(G, -1, L))
-        fr = core.to_groups(frames, L)
+        fr = _padded_groups(frames, L, st.get("groups"))
+        if fr.shape[1] != G:
+            st["groups"] = fr  # our own padded buffer: reused by the next chunk of this size
         want = _maps_wanted(maps, first, T)
         slot = np.full(T, -1, np.int32)
         slot[want] = np.arange(len(want), dtype=np.int32)
@@ -382,23 +459,12 @@ class VibrationFeature:
         box = np.full((T, 4), core.BIG_I, np.int32)
         valid_from = max(0, min(T, self.warmup - first))
         kern = _feature_kernel(self.sos.shape[0], L, core.ti_dtype(fr.dtype), self.n0, self.nf)
-        # outputs as Taichi ndarrays: on Vulkan, numpy outputs past the first few array arguments came
-        # back as garbage here (lavapipe), device arrays read back with to_numpy() are right
-        dev = {}
-        for name, a in (("acc", acc), ("box", box), ("slot", slot)):
-            dev[name] = ti.ndarray(ti.i32, shape=a.shape)
-            dev[name].from_numpy(a)
-        if want:
-            dev["mf"] = ti.ndarray(ti.f32, shape=(len(want) * 3 * G * L,))
-        else:
-            dev["mf"] = st["dummy_f"]
-        kern(fr, self._coef, st["zi"], st["wx"], st["wg"], st["wm"], st["px"], st["pg"], st["lane"],
+        # the fused kernel runs on CPU only, where NumPy outputs are written in place (no copies)
+        mf = np.empty((len(want), 3, G, L) if want else (1, 1, 1, 1), np.float32)
+        kern(fr, self._coef, st["zi"], st["wx"], st["wg"], st["wm"], st["wk"], st["px"], st["pg"], st["lane"], G,
              first % self.n0, first % self.nf, fresh, valid_from, np.float32(self.nf),
              np.float32(self.theta1), np.float32(self.theta2), st["stripe"],
-             dev["acc"], dev["box"], dev["slot"], dev["mf"])
-        acc, box = dev["acc"].to_numpy(), dev["box"].to_numpy()
-        if want:
-            mf = dev["mf"].to_numpy().reshape(len(want), 3, G, L)
+             acc, box, slot, mf.reshape(-1))
         self.frames_seen += T
         count = acc[:, :, 0].sum(axis=1, dtype=np.int64)
         sx = acc[:, :, 1].sum(axis=1, dtype=np.int64)

@@ -132,6 +132,84 @@ def _inv_std_kernel(img: ti.types.ndarray(ndim=4), inv: arr3f, c1: arr2d, c2: ar
             it += workers
 
 
+_LV = 8  # output rows per vector in the CPU form of the denominators
+
+
+@ti.kernel
+def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: arr3f,
+                      c1: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f64), ndim=2),
+                      c2: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f64), ndim=2),
+                      T: ti.i32, H: ti.i32, W: ti.i32, C: ti.i32, h: ti.i32, w: ti.i32,
+                      nch: ti.i32, workers: ti.i32, rtol: ti.f64):
+    """CPU form of :func:`_inv_std_kernel` (compiled under ``_fft.vector_codegen``), same numbers.
+
+    A worker takes its chunk's output rows 8 at a time as the lanes of one vector: the column sums
+    of the 8 rows are made by the same row-by-row sliding as the scalar form (so every sum is the
+    same float64 value), then the whole sliding along the rows, the variance and ``1 / sqrt`` run
+    as vector operations.
+    """
+    oh = H - h + 1
+    ow = W - w + 1
+    n = ti.f64(h * w)
+    items = T * C * nch
+    for wkr in range(workers):
+        it = wkr
+        while it < items:
+            p = it // nch
+            ch = it % nch
+            t = p // C
+            c = p % C
+            y0 = ch * oh // nch
+            y1 = (ch + 1) * oh // nch
+            yb = y0
+            while yb < y1:
+                for x in range(W):
+                    s1 = ti.f64(0.0)
+                    s2 = ti.f64(0.0)
+                    if yb == y0:
+                        for i in range(h):
+                            v = ti.cast(img[t, yb + i, x, c], ti.f64)
+                            s1 += v
+                            s2 += v * v
+                    else:
+                        # row yb from row yb - 1 (lane 7 of the previous group)
+                        a = ti.cast(img[t, yb + h - 1, x, c], ti.f64)
+                        b = ti.cast(img[t, yb - 1, x, c], ti.f64)
+                        s1 = c1[wkr, x][_LV - 1] + (a - b)
+                        s2 = c2[wkr, x][_LV - 1] + (a * a - b * b)
+                    v1 = ti.Vector.zero(ti.f64, _LV)
+                    v2 = ti.Vector.zero(ti.f64, _LV)
+                    v1[0] = s1
+                    v2[0] = s2
+                    for l in ti.static(range(1, _LV)):
+                        # rows past the chunk are computed from clamped rows and never stored
+                        a = ti.cast(img[t, ti.min(yb + l + h - 1, H - 1), x, c], ti.f64)
+                        b = ti.cast(img[t, ti.min(yb + l - 1, H - 1), x, c], ti.f64)
+                        s1 = s1 + (a - b)
+                        s2 = s2 + (a * a - b * b)
+                        v1[l] = s1
+                        v2[l] = s2
+                    c1[wkr, x] = v1
+                    c2[wkr, x] = v2
+                a1 = ti.Vector.zero(ti.f64, _LV)
+                a2 = ti.Vector.zero(ti.f64, _LV)
+                for x in range(w):
+                    a1 = a1 + c1[wkr, x]
+                    a2 = a2 + c2[wkr, x]
+                for x in range(ow):
+                    if x > 0:
+                        a1 = a1 + (c1[wkr, x + w - 1] - c1[wkr, x - 1])
+                        a2 = a2 + (c2[wkr, x + w - 1] - c2[wkr, x - 1])
+                    var = a2 - a1 * a1 / n
+                    vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
+                    r = 1.0 / ti.sqrt(ti.max(vf, 1e-30))
+                    for l in ti.static(range(_LV)):
+                        if yb + l < y1:
+                            inv[p, yb + l, x] = r[l] if var[l] > rtol * a2[l] and var[l] > 0 else 0.0
+                yb += _LV
+            it += workers
+
+
 @ti.kernel
 def _col_sums_kernel(img: ti.types.ndarray(ndim=4), c1: arr3d, c2: arr3d, T: ti.i32, H: ti.i32, W: ti.i32,
                      C: ti.i32, h: ti.i32, rows: ti.i32):
@@ -811,6 +889,15 @@ class TemplateMatcher:
             return inv
         nch = max(1, min(oh, -(-8 // P)))  # a few chunks per plane: the column sums restart per chunk
         wk = _workers(P * nch)
+        if self._vec:
+            key = ("c1v", wk, W)
+            if key not in self._bufs:
+                self._bufs[key] = (ti.Vector.ndarray(_LV, ti.f64, shape=(wk, W)),
+                                   ti.Vector.ndarray(_LV, ti.f64, shape=(wk, W)))
+            c1, c2 = self._bufs[key]
+            with _fft.vector_codegen():
+                _inv_std_kernel_v(frames, inv, c1, c2, Tn, H, W, C, h, w, nch, wk, ZERO_VARIANCE_RTOL)
+            return inv
         c1 = self._buf("c1", ti.f64, (wk, W))
         c2 = self._buf("c2", ti.f64, (wk, W))
         _inv_std_kernel(frames, inv, c1, c2, Tn, H, W, C, h, w, nch, wk, ZERO_VARIANCE_RTOL)

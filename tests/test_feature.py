@@ -49,6 +49,8 @@ CASES = [
     (2, np.uint8, (260, 13, 21), 18, 72, 30.0),
     (1, np.float32, (90, 1, 1), 2, 1, 5.0),
     (3, np.uint16, (150, 1, 37), 5, 9, 30.0 * 200),
+    # uint16 with nf * 65535 >= 2^24: K's window in float32 block sums instead of exact integers
+    (2, np.uint16, (420, 2, 9), 18, 260, 30.0 * 200),
 ]
 
 
@@ -190,3 +192,21 @@ def test_bad_input_is_a_clear_error(arch):
         kernels.VibrationFeature(SOS2, (6, 7), 18, 72, -1, 0.5)
     with pytest.raises(ValueError, match="frame_shape must be"):
         kernels.VibrationFeature(SOS2, (6,), 18, 72, 30, 0.5)
+
+
+def test_frames_of_4_kib_multiples_padded_and_chunked(arch):
+    # 64x64 uint8 is 4096 bytes a frame: the CPU kernel reads them through a padded, reused buffer
+    frames = scene(T=200, H=64, W=64, freqs=((F0, (20, 40, 10, 30)),))
+    feat = kernels.VibrationFeature(SOS2, (64, 64), 18, 72, 30, 0.5, settle=30)
+    whole = feat.process(frames, maps=[199])
+    assert whole.count[feat.warmup:].min() > 0
+    if arch == "cpu":
+        K, G, ratio, V, reduced = per_stage(SOS2, frames, 18, 72, 30, 0.5, feat.warmup)
+        for name, a in zip(FIELDS, reduced):
+            np.testing.assert_array_equal(getattr(whole, name), a, err_msg=name)
+        np.testing.assert_array_equal(whole.maps[199]["K"], K[199])
+    feat.reset()
+    parts = [feat.process(frames[a:a + 50], maps=[199]) for a in range(0, 200, 50)]  # same-size chunks
+    for name in FIELDS:
+        np.testing.assert_array_equal(cat(parts, name), getattr(whole, name), err_msg=name)
+    np.testing.assert_array_equal(parts[-1].maps[199]["G"], whole.maps[199]["G"])
