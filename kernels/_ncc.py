@@ -133,10 +133,11 @@ def _inv_std_kernel(img: ti.types.ndarray(ndim=4), inv: arr3f, c1: arr2d, c2: ar
 
 
 _LV = 8  # output rows per vector in the CPU form of the denominators
+_TINY = float(np.finfo(np.float32).tiny)  # keeps 1/sqrt finite in lanes that are then zeroed
 
 
 @ti.kernel
-def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: arr3f,
+def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f32), ndim=3),
                       c1: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f64), ndim=2),
                       c2: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f64), ndim=2),
                       T: ti.i32, H: ti.i32, W: ti.i32, C: ti.i32, h: ti.i32, w: ti.i32,
@@ -146,7 +147,8 @@ def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: arr3f,
     A worker takes its chunk's output rows 8 at a time as the lanes of one vector: the column sums
     of the 8 rows are made by the same row-by-row sliding as the scalar form (so every sum is the
     same float64 value), then the whole sliding along the rows, the variance and ``1 / sqrt`` run
-    as vector operations.
+    as vector operations. ``inv`` is in the FFT kernels' row-group layout ``(P, ceil(oh / 8), ow)``
+    of 8-vectors (lanes past ``oh`` hold unused values); chunks are whole row groups.
     """
     oh = H - h + 1
     ow = W - w + 1
@@ -159,8 +161,9 @@ def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: arr3f,
             ch = it % nch
             t = p // C
             c = p % C
-            y0 = ch * oh // nch
-            y1 = (ch + 1) * oh // nch
+            n_rg = (oh + _LV - 1) // _LV
+            y0 = (ch * n_rg // nch) * _LV
+            y1 = ti.min(((ch + 1) * n_rg // nch) * _LV, oh)
             yb = y0
             while yb < y1:
                 for x in range(W):
@@ -201,13 +204,134 @@ def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: arr3f,
                         a1 = a1 + (c1[wkr, x + w - 1] - c1[wkr, x - 1])
                         a2 = a2 + (c2[wkr, x + w - 1] - c2[wkr, x - 1])
                     var = a2 - a1 * a1 / n
+                    ok = (var > rtol * a2) & (var > 0.0)
                     vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
-                    r = 1.0 / ti.sqrt(ti.max(vf, 1e-30))
-                    for l in ti.static(range(_LV)):
-                        if yb + l < y1:
-                            inv[p, yb + l, x] = r[l] if var[l] > rtol * a2[l] and var[l] > 0 else 0.0
+                    inv[p, yb // _LV, x] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
                 yb += _LV
             it += workers
+
+
+@functools.lru_cache(maxsize=None)
+def _inv_std_kernel_x(s):
+    """CPU denominators with lanes over 8 consecutive columns, for templates with ``w % 8 == s``.
+
+    Per output row: the column sums of I and I^2 slide down one row (vector over x), an exclusive
+    prefix sum along the row turns them into ``P`` (``P[x]`` = sum of the column sums left of x),
+    and a window sum is ``P[x + w] - P[x]``: the second term is the aligned block, the first a
+    static funnel shift by ``s`` lanes of two blocks. Eight output rows are then transposed into the
+    row-group layout ``inv[p, rg, x]`` the FFT kernels read. Float64 throughout; sums of integer
+    input are exact, as in the scalar form (float input may differ from it in the last bits: the
+    sums are grouped differently).
+    """
+    V64 = ti.types.vector(_LV, ti.f64)
+    V32 = ti.types.vector(_LV, ti.f32)
+
+    @ti.func
+    def shifted(v, d: ti.template()):
+        """``v`` moved up by ``d`` lanes, zeros below (lists built at compile time)."""
+        return ti.Vector([0.0] * d + [v[l] for l in ti.static(range(_LV - d))], ti.f64)
+
+    @ti.func
+    def scan_excl(v):
+        """Exclusive prefix sum across the 8 lanes (log-step)."""
+        a = shifted(v, 1)
+        a = a + shifted(a, 1)
+        a = a + shifted(a, 2)
+        a = a + shifted(a, 4)
+        return a
+
+    @ti.func
+    def funnel(a, b):
+        """Lanes s .. s+7 of the 16 lanes (a, b)."""
+        return ti.Vector([a[l + s] for l in ti.static(range(_LV - s))] + [b[l] for l in ti.static(range(s))], ti.f64)
+
+    @ti.func
+    def row8(img: ti.template(), t, y, xb, c, W):
+        """Columns 8 xb .. 8 xb + 7 of row y as float64 (a plain vector load inside the frame)."""
+        v = ti.Vector.zero(ti.f64, _LV)
+        x0 = xb * _LV
+        if x0 + _LV <= W:
+            v = ti.Vector([ti.cast(img[t, y, x0 + l, c], ti.f64) for l in ti.static(range(_LV))])
+        else:
+            v = ti.Vector([ti.cast(img[t, y, ti.min(x0 + l, W - 1), c], ti.f64) for l in ti.static(range(_LV))])
+        return v
+
+    @ti.kernel
+    def k(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=V32, ndim=3),
+          c1: ti.types.ndarray(dtype=V64, ndim=2), c2: ti.types.ndarray(dtype=V64, ndim=2),
+          p1: ti.types.ndarray(dtype=V64, ndim=2), p2: ti.types.ndarray(dtype=V64, ndim=2),
+          rbuf: ti.types.ndarray(dtype=V32, ndim=2),
+          T: ti.i32, H: ti.i32, W: ti.i32, C: ti.i32, h: ti.i32, w: ti.i32,
+          nch: ti.i32, workers: ti.i32, rtol: ti.f64):
+        oh = H - h + 1
+        ow = W - w + 1
+        n = ti.f64(h * w)
+        wb = (W + _LV - 1) // _LV  # column blocks
+        ob_n = (ow + _LV - 1) // _LV  # output blocks
+        q0 = w // _LV
+        n_rg = (oh + _LV - 1) // _LV
+        items = T * C * nch
+        for wkr in range(workers):
+            it = wkr
+            while it < items:
+                p = it // nch
+                ch = it % nch
+                t = p // C
+                c = p % C
+                rg0 = ch * n_rg // nch
+                rg1 = (ch + 1) * n_rg // nch
+                for rg in range(rg0, rg1):
+                    for i in ti.static(range(_LV)):
+                        y = rg * _LV + i
+                        if y < oh:
+                            for xb in range(wb):
+                                if y == rg0 * _LV:
+                                    s1 = ti.Vector.zero(ti.f64, _LV)
+                                    s2 = ti.Vector.zero(ti.f64, _LV)
+                                    for r in range(h):
+                                        v = row8(img, t, y + r, xb, c, W)
+                                        s1 = s1 + v
+                                        s2 = s2 + v * v
+                                    c1[wkr, xb] = s1
+                                    c2[wkr, xb] = s2
+                                else:
+                                    a = row8(img, t, y + h - 1, xb, c, W)
+                                    b = row8(img, t, y - 1, xb, c, W)
+                                    c1[wkr, xb] = c1[wkr, xb] + (a - b)
+                                    c2[wkr, xb] = c2[wkr, xb] + (a * a - b * b)
+                            carry1 = ti.f64(0.0)
+                            carry2 = ti.f64(0.0)
+                            for xb in range(wb):
+                                v1 = c1[wkr, xb]
+                                v2 = c2[wkr, xb]
+                                e1 = scan_excl(v1)
+                                e2 = scan_excl(v2)
+                                p1[wkr, xb] = e1 + carry1
+                                p2[wkr, xb] = e2 + carry2
+                                carry1 += e1[_LV - 1] + v1[_LV - 1]
+                                carry2 += e2[_LV - 1] + v2[_LV - 1]
+                            p1[wkr, wb] = ti.Vector.zero(ti.f64, _LV) + carry1
+                            p2[wkr, wb] = ti.Vector.zero(ti.f64, _LV) + carry2
+                            p1[wkr, wb + 1] = ti.Vector.zero(ti.f64, _LV) + carry1
+                            p2[wkr, wb + 1] = ti.Vector.zero(ti.f64, _LV) + carry2
+                            for ob in range(ob_n):
+                                q = ob + q0
+                                a1 = funnel(p1[wkr, q], p1[wkr, q + 1]) - p1[wkr, ob]
+                                a2 = funnel(p2[wkr, q], p2[wkr, q + 1]) - p2[wkr, ob]
+                                var = a2 - a1 * a1 / n
+                                ok = (var > rtol * a2) & (var > 0.0)
+                                vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
+                                rbuf[wkr, i * ob_n + ob] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
+                    # transpose the group's 8 rows (lanes over x) into lanes over rows
+                    for ob in range(ob_n):
+                        rows = [rbuf[wkr, i * ob_n + ob] for i in ti.static(range(_LV))]
+                        for j in ti.static(range(_LV)):
+                            x = ob * _LV + j
+                            if x < ow:
+                                inv[p, rg, x] = ti.Vector([rows[i][j] for i in ti.static(range(_LV))])
+                it += workers
+
+    return k
 
 
 @ti.kernel
@@ -460,15 +584,25 @@ def _rows_inv_kernel(N1, L):
 
 # CPU forms of the three FFT kernels: the scratch holds L-vectors (one SIMD register each) and the
 # kernels are compiled under _fft.vector_codegen(), so the butterflies load and store whole vectors.
-# Same layout and arithmetic as the scalar forms above, in vector units.
+# Same arithmetic as the scalar forms above. The spectrum between the passes is kept in "row-group"
+# layout Z[p, rg, k]: an L-vector of rows rg*L .. rg*L+L-1 at column k, so both row passes (whose
+# lanes are L rows) read and write it as whole vectors, and the column pass (whose lanes are L
+# columns) moves L x L blocks with a register transpose instead of L^2 scalar stores.
+VL = 8  # lanes of the CPU FFT kernels (and rows per row group)
+
+
+def _vec_arr(ndim):
+    return ti.types.ndarray(dtype=ti.types.vector(VL, ti.f32), ndim=ndim)
+
+
 @functools.lru_cache(maxsize=None)
 def _rows_fwd_kernel_v(N1, L):
+    assert L == VL
     run = _fft.stages_func(N1, L, False, 0, vector=True)
     fin = _fft.end_half(N1, 0) * 2 * N1
-    VS = ti.types.ndarray(dtype=ti.types.vector(L, ti.f32), ndim=1)
 
     @ti.kernel
-    def k(img: ti.types.ndarray(ndim=4), mu: arr1f, Zre: arr3f, Zim: arr3f, S: VS,
+    def k(img: ti.types.ndarray(ndim=4), mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1),
           twr: arr1f, twi: arr1f, T: ti.i32, H: ti.i32, C: ti.i32, Wa: ti.i32, xb: ti.i32, Wb: ti.i32,
           workers: ti.i32):
         G = (H + L - 1) // L
@@ -477,7 +611,8 @@ def _rows_fwd_kernel_v(N1, L):
             it = wkr
             while it < items:
                 p = it // G
-                y0 = (it % G) * L
+                rg = it % G
+                y0 = rg * L
                 sb = wkr * 4 * N1
                 t = p // C
                 c = p % C
@@ -496,12 +631,8 @@ def _rows_fwd_kernel_v(N1, L):
                     S[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
                 run(S, wkr, twr, twi)
                 for x in range(N1):
-                    a = S[sb + fin + x]
-                    b = S[sb + N1 + fin + x]
-                    for l in ti.static(range(L)):
-                        if y0 + l < H:
-                            Zre[p, y0 + l, x] = a[l]
-                            Zim[p, y0 + l, x] = b[l]
+                    Zre[p, rg, x] = S[sb + fin + x]
+                    Zim[p, rg, x] = S[sb + N1 + fin + x]
                 it += workers
 
     return k
@@ -509,16 +640,22 @@ def _rows_fwd_kernel_v(N1, L):
 
 @functools.lru_cache(maxsize=None)
 def _cols_kernel_v(N0, N1, template_mode, L):
+    assert L == VL
     fwd = _fft.stages_func(N0, L, False, 0, vector=True)
     mid = _fft.end_half(N0, 0)
     inv = _fft.stages_func(N0, L, True, mid, vector=True)
     fin = _fft.end_half(N0, mid)
     mid_off = mid * 2 * N0
     fin_off = fin * 2 * N0
-    VS = ti.types.ndarray(dtype=ti.types.vector(L, ti.f32), ndim=1)
+
+    @ti.func
+    def load_block(Z: ti.template(), p, rg, k0):
+        """The L x L block rows rg*L.., columns k0.. as L vectors over columns (a transpose)."""
+        cols = [Z[p, rg, k0 + j] for j in ti.static(range(L))]
+        return [ti.Vector([cols[j][i] for j in ti.static(range(L))]) for i in ti.static(range(L))]
 
     @ti.kernel
-    def k(Zre: arr3f, Zim: arr3f, Tre: arr3f, Tim: arr3f, S: VS,
+    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), Tre: arr3f, Tim: arr3f, S: _vec_arr(1),
           twr: arr1f, twi: arr1f, P: ti.i32, C: ti.i32, Hsrc: ti.i32, oh: ti.i32, scale: ti.f32,
           workers: ti.i32):
         G = N1 // L
@@ -530,9 +667,14 @@ def _cols_kernel_v(N0, N1, template_mode, L):
                 k0 = (it % G) * L
                 sb = wkr * 4 * N0
                 c = p % C
-                for r in range(Hsrc):
-                    S[sb + r] = ti.Vector([Zre[p, r, k0 + l] for l in ti.static(range(L))])
-                    S[sb + N0 + r] = ti.Vector([Zim[p, r, k0 + l] for l in ti.static(range(L))])
+                for rg in range((Hsrc + L - 1) // L):
+                    re = load_block(Zre, p, rg, k0)
+                    im = load_block(Zim, p, rg, k0)
+                    for i in ti.static(range(L)):
+                        r = rg * L + i
+                        if r < Hsrc:
+                            S[sb + r] = re[i]
+                            S[sb + N0 + r] = im[i]
                 for r in range(Hsrc, N0):
                     S[sb + r] = ti.Vector.zero(ti.f32, L)
                     S[sb + N0 + r] = ti.Vector.zero(ti.f32, L)
@@ -554,26 +696,30 @@ def _cols_kernel_v(N0, N1, template_mode, L):
                         S[sb + mid_off + r] = a * u + b * v
                         S[sb + N0 + mid_off + r] = b * u - a * v
                     inv(S, wkr, twr, twi)
-                    for r in range(oh):
-                        a = S[sb + fin_off + r]
-                        b = S[sb + N0 + fin_off + r]
-                        for l in ti.static(range(L)):
-                            Zre[p, r, k0 + l] = a[l]
-                            Zim[p, r, k0 + l] = b[l]
+                    for rg in range((oh + L - 1) // L):
+                        # rows past N0 (tiny transforms only) are left as they are; rows_inv never reads them
+                        rows_re = [S[sb + fin_off + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
+                        rows_im = [S[sb + N0 + fin_off + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
+                        for j in ti.static(range(L)):
+                            Zre[p, rg, k0 + j] = ti.Vector([rows_re[i][j] for i in ti.static(range(L))])
+                            Zim[p, rg, k0 + j] = ti.Vector([rows_im[i][j] for i in ti.static(range(L))])
                 it += workers
 
     return k
 
 
 @functools.lru_cache(maxsize=None)
-def _rows_inv_kernel_v(N1, L):
+def _rows_inv_kernel_v(N1, L, C):
+    """CPU form of :func:`_rows_inv_kernel` for ``C`` channels: each channel is transformed in its own
+    scratch slot, then normalisation, clipping and the channel mean run on whole vectors (``inv`` in
+    row-group layout), and each output row group is written once."""
+    assert L == VL
     run = _fft.stages_func(N1, L, True, 0, vector=True)
     fin = _fft.end_half(N1, 0) * 2 * N1
-    VS = ti.types.ndarray(dtype=ti.types.vector(L, ti.f32), ndim=1)
 
     @ti.kernel
-    def k(Zre: arr3f, Zim: arr3f, S: VS, twr: arr1f, twi: arr1f, inv: arr3f, rinv: arr1f,
-          out: arr3f, T: ti.i32, C: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32):
+    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1), twr: arr1f, twi: arr1f, inv: _vec_arr(3),
+          rinv: arr1f, out: arr3f, T: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32):
         G = (oh + L - 1) // L
         items = T * G
         inv_c = 1.0 / C
@@ -581,29 +727,37 @@ def _rows_inv_kernel_v(N1, L):
             it = wkr
             while it < items:
                 t = it // G
-                y0 = (it % G) * L
-                sb = wkr * 4 * N1
-                for c in range(C):
+                rg = it % G
+                y0 = rg * L
+                for c in ti.static(range(C)):
+                    slot = wkr * C + c
+                    sb = slot * 4 * N1
                     p = t * C + c
-                    rc = rinv[c]
                     for x in range(N1):
-                        S[sb + x] = ti.Vector([Zre[p, ti.min(y0 + l, oh - 1), x] for l in ti.static(range(L))])
-                        S[sb + N1 + x] = ti.Vector([Zim[p, ti.min(y0 + l, oh - 1), x] for l in ti.static(range(L))])
-                    run(S, wkr, twr, twi)
-                    for x in range(ow):
+                        S[sb + x] = Zre[p, rg, x]
+                        S[sb + N1 + x] = Zim[p, rg, x]
+                    run(S, slot, twr, twi)
+                for x in range(ow):
+                    acc = ti.Vector.zero(ti.f32, L)
+                    for c in ti.static(range(C)):
+                        sb = (wkr * C + c) * 4 * N1
                         num = ti.Vector.zero(ti.f32, L)
                         if x < owa:
                             num = S[sb + fin + x]
                         else:
                             num = S[sb + N1 + fin + (x - owa)]
+                        s = ti.math.clamp(num * inv[t * C + c, rg, x] * rinv[c], -1.0, 1.0) * inv_c
+                        if ti.static(c == 0):
+                            acc = s
+                        else:
+                            acc = acc + s
+                    if y0 + L <= oh:
                         for l in ti.static(range(L)):
-                            y = y0 + l
-                            if y < oh:
-                                s = ti.math.clamp(num[l] * inv[p, y, x] * rc, -1.0, 1.0) * inv_c
-                                if c == 0:
-                                    out[t, y, x] = s
-                                else:
-                                    out[t, y, x] += s
+                            out[t, y0 + l, x] = acc[l]
+                    else:
+                        for l in ti.static(range(L)):
+                            if y0 + l < oh:
+                                out[t, y0 + l, x] = acc[l]
                 it += workers
 
     return k
@@ -765,6 +919,8 @@ class TemplateMatcher:
         self._bufs = {}
         self._L = _lanes()
         self._vec = current_arch() == "cpu"  # vector-scratch FFT kernels (see _fft.vector_codegen)
+        if self._vec:
+            self._L = VL
         if not np.any(self._rinv):  # every channel of the template is flat: the surface is all 0
             self.method = "constant"
         if _shared:
@@ -805,12 +961,24 @@ class TemplateMatcher:
             return b
         return self._buf(name, ti.f32, (workers * 4 * n * self._L,))
 
+    def _spectrum_bufs(self, planes):
+        """The spectrum between the FFT passes: (planes, N0, N1) floats, or in the CPU kernels'
+        row-group layout (planes, ceil(N0 / VL), N1) of VL-vectors."""
+        N0, N1 = self._g["N0"], self._g["N1"]
+        if not self._vec:
+            return self._buf("Zre", ti.f32, (planes, N0, N1)), self._buf("Zim", ti.f32, (planes, N0, N1))
+        key = ("Zv", planes, N0, N1)
+        if key not in self._bufs:
+            shape = (planes, -(-N0 // VL), N1)
+            self._bufs[key] = (ti.Vector.ndarray(VL, ti.f32, shape=shape), ti.Vector.ndarray(VL, ti.f32, shape=shape))
+        return self._bufs[key]
+
     def _fft_kernels(self, template_mode=False):
         """(rows forward, columns, rows inverse) kernels and the context to launch them in."""
         g, L = self._g, self._L
         if self._vec:
             return (_rows_fwd_kernel_v(g["N1"], L), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
-                    _rows_inv_kernel_v(g["N1"], L), _fft.vector_codegen())
+                    _rows_inv_kernel_v(g["N1"], L, self._C), _fft.vector_codegen())
         return (_rows_fwd_kernel(g["N1"], L), _cols_kernel(g["N0"], g["N1"], template_mode, L),
                 _rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
 
@@ -822,8 +990,7 @@ class TemplateMatcher:
         self._tw1 = _fft.twiddles(N1)
         self._Tre = self._buf("Tre", ti.f32, (C, N0, N1))
         self._Tim = self._buf("Tim", ti.f32, (C, N0, N1))
-        Zre = self._buf("Zre", ti.f32, (C, N0, N1))
-        Zim = self._buf("Zim", ti.f32, (C, N0, N1))
+        Zre, Zim = self._spectrum_bufs(C)
         timg = np.ascontiguousarray(self.template.reshape(1, h, w, C), dtype=np.float32)  # one kernel for all dtypes
         L = self._L
         G1 = (h + L - 1) // L
@@ -878,7 +1045,14 @@ class TemplateMatcher:
         H, W, C, h, w = self._H, self._W, self._C, self._h, self._w
         oh, ow = self.surface_shape
         P = Tn * C
-        inv = self._buf("inv", ti.f32, (P, oh, ow))
+        vec = self._vec and self.method == "fft"  # the row-group layout the CPU FFT kernels read
+        if vec:
+            key = ("invv", P, oh, ow)
+            if key not in self._bufs:
+                self._bufs[key] = ti.Vector.ndarray(_LV, ti.f32, shape=(P, -(-oh // _LV), ow))
+            inv = self._bufs[key]
+        else:
+            inv = self._buf("inv", ti.f32, (P, oh, ow))
         if current_arch() != "cpu":
             rows = max(1, min(oh, _MAX_ITEM_ITERATIONS // 4 - h))
             cols = max(1, min(ow, _MAX_ITEM_ITERATIONS // 4 - w))
@@ -889,14 +1063,18 @@ class TemplateMatcher:
             return inv
         nch = max(1, min(oh, -(-8 // P)))  # a few chunks per plane: the column sums restart per chunk
         wk = _workers(P * nch)
-        if self._vec:
-            key = ("c1v", wk, W)
+        if vec:
+            wb = -(-W // _LV)
+            key = ("denv", wk, W, ow)
             if key not in self._bufs:
-                self._bufs[key] = (ti.Vector.ndarray(_LV, ti.f64, shape=(wk, W)),
-                                   ti.Vector.ndarray(_LV, ti.f64, shape=(wk, W)))
-            c1, c2 = self._bufs[key]
+                mk = ti.Vector.ndarray
+                self._bufs[key] = (mk(_LV, ti.f64, shape=(wk, wb)), mk(_LV, ti.f64, shape=(wk, wb)),
+                                   mk(_LV, ti.f64, shape=(wk, wb + 2)), mk(_LV, ti.f64, shape=(wk, wb + 2)),
+                                   mk(_LV, ti.f32, shape=(wk, _LV * -(-ow // _LV))))
+            c1, c2, p1, p2, rbuf = self._bufs[key]
             with _fft.vector_codegen():
-                _inv_std_kernel_v(frames, inv, c1, c2, Tn, H, W, C, h, w, nch, wk, ZERO_VARIANCE_RTOL)
+                _inv_std_kernel_x(w % _LV)(frames, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
+                                           ZERO_VARIANCE_RTOL)
             return inv
         c1 = self._buf("c1", ti.f64, (wk, W))
         c2 = self._buf("c2", ti.f64, (wk, W))
@@ -913,20 +1091,22 @@ class TemplateMatcher:
             return
         g = self._g
         N0, N1, P = g["N0"], g["N1"], Tn * C
-        Zre = self._buf("Zre", ti.f32, (P, N0, N1))
-        Zim = self._buf("Zim", ti.f32, (P, N0, N1))
+        Zre, Zim = self._spectrum_bufs(P)
         L = self._L
         wk1 = _workers(P * ((H + L - 1) // L))
         S1 = self._scratch("s1", wk1, N1)
         wk2 = _workers(P * (N1 // L))
         S2 = self._scratch("s2", wk2, N0)
         wk3 = _workers(Tn * ((oh + L - 1) // L))
-        S3 = self._scratch("s3", wk3, N1)
+        S3 = self._scratch("s3", wk3 * (C if self._vec else 1), N1)
         rows_fwd, cols, rows_inv, ctx = self._fft_kernels()
         with ctx:
             rows_fwd(frames, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
             cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
-            rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
+            if self._vec:
+                rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3)
+            else:
+                rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
 
     def stats(self, image, region=None):
         """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`)."""
