@@ -212,7 +212,7 @@ def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype
 
 
 @functools.lru_cache(maxsize=None)
-def _inv_std_kernel_x(s):
+def _inv_std_kernel_x(s, planar=False):
     """CPU denominators with lanes over 8 consecutive columns, for templates with ``w % 8 == s``.
 
     Per output row: the column sums of I and I^2 slide down one row (vector over x), an exclusive
@@ -221,7 +221,8 @@ def _inv_std_kernel_x(s):
     static funnel shift by ``s`` lanes of two blocks. Eight output rows are then transposed into the
     row-group layout ``inv[p, rg, x]`` the FFT kernels read. Float64 throughout; sums of integer
     input are exact, as in the scalar form (float input may differ from it in the last bits: the
-    sums are grouped differently).
+    sums are grouped differently). ``planar``: the image is ``(T * C, H, W, 1)``, one plane after the
+    other (colour frames de-interleaved, so that 8 columns are one contiguous load).
     """
     V64 = ti.types.vector(_LV, ti.f64)
     V32 = ti.types.vector(_LV, ti.f32)
@@ -278,6 +279,9 @@ def _inv_std_kernel_x(s):
                 ch = it % nch
                 t = p // C
                 c = p % C
+                if ti.static(planar):
+                    t = p
+                    c = 0
                 rg0 = ch * n_rg // nch
                 rg1 = (ch + 1) * n_rg // nch
                 for rg in range(rg0, rg1):
@@ -596,7 +600,7 @@ def _vec_arr(ndim):
 
 
 @functools.lru_cache(maxsize=None)
-def _rows_fwd_kernel_v(N1, L):
+def _rows_fwd_kernel_v(N1, L, planar=False):
     assert L == VL
     run = _fft.stages_func(N1, L, False, 0, vector=True)
     fin = _fft.end_half(N1, 0) * 2 * N1
@@ -617,6 +621,9 @@ def _rows_fwd_kernel_v(N1, L):
                 t = p // C
                 c = p % C
                 m = mu[c]
+                if ti.static(planar):  # image (T * C, H, W, 1)
+                    t = p
+                    c = 0
                 for x in range(Wb):
                     S[sb + x] = ti.Vector([ti.cast(img[t, ti.min(y0 + l, H - 1), x, c], ti.f32) - m
                                            for l in ti.static(range(L))])
@@ -973,11 +980,11 @@ class TemplateMatcher:
             self._bufs[key] = (ti.Vector.ndarray(VL, ti.f32, shape=shape), ti.Vector.ndarray(VL, ti.f32, shape=shape))
         return self._bufs[key]
 
-    def _fft_kernels(self, template_mode=False):
+    def _fft_kernels(self, template_mode=False, planar=False):
         """(rows forward, columns, rows inverse) kernels and the context to launch them in."""
         g, L = self._g, self._L
         if self._vec:
-            return (_rows_fwd_kernel_v(g["N1"], L), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
+            return (_rows_fwd_kernel_v(g["N1"], L, planar), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
                     _rows_inv_kernel_v(g["N1"], L, self._C), _fft.vector_codegen())
         return (_rows_fwd_kernel(g["N1"], L), _cols_kernel(g["N0"], g["N1"], template_mode, L),
                 _rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
@@ -1041,7 +1048,7 @@ class TemplateMatcher:
                 out[t0:t1] = res
         return out if batched else out[0]
 
-    def _inv_std(self, frames, Tn):
+    def _inv_std(self, frames, Tn, planar=None):
         H, W, C, h, w = self._H, self._W, self._C, self._h, self._w
         oh, ow = self.surface_shape
         P = Tn * C
@@ -1073,7 +1080,7 @@ class TemplateMatcher:
                                    mk(_LV, ti.f32, shape=(wk, _LV * -(-ow // _LV))))
             c1, c2, p1, p2, rbuf = self._bufs[key]
             with _fft.vector_codegen():
-                _inv_std_kernel_x(w % _LV)(frames, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
+                _inv_std_kernel_x(w % _LV, planar is not None)(frames if planar is None else planar, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
                                            ZERO_VARIANCE_RTOL)
             return inv
         c1 = self._buf("c1", ti.f64, (wk, W))
@@ -1085,7 +1092,11 @@ class TemplateMatcher:
         Tn = frames.shape[0]
         C, h, w, H = self._C, self._h, self._w, self._H
         oh, ow = self.surface_shape
-        inv = self._inv_std(frames, Tn)
+        planar = None
+        if self._vec and C > 1 and self.method == "fft":
+            # de-interleave the colour planes once: then every kernel reads 8 columns as one load
+            planar = np.ascontiguousarray(np.moveaxis(frames, 3, 1)).reshape(Tn * C, H, self._W, 1)
+        inv = self._inv_std(frames, Tn, planar)
         if self.method == "direct":
             _direct_kernel(frames, self._tz, self._mu, inv, self._rinv, out, Tn, C, h, w, oh, ow)
             return
@@ -1099,9 +1110,9 @@ class TemplateMatcher:
         S2 = self._scratch("s2", wk2, N0)
         wk3 = _workers(Tn * ((oh + L - 1) // L))
         S3 = self._scratch("s3", wk3 * (C if self._vec else 1), N1)
-        rows_fwd, cols, rows_inv, ctx = self._fft_kernels()
+        rows_fwd, cols, rows_inv, ctx = self._fft_kernels(planar=planar is not None)
         with ctx:
-            rows_fwd(frames, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
+            rows_fwd(frames if planar is None else planar, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
             cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
             if self._vec:
                 rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3)
