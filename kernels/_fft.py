@@ -2,11 +2,14 @@
 
 The transforms run inside a kernel on a per-worker scratch buffer in "lane" layout: ``L`` independent
 sequences of length ``N`` (``2^a`` or ``3 * 2^a``) are stored as ``N`` vectors of ``L`` lanes, so every
-butterfly works on ``L`` sequences at once (independent operations a vectorising compiler could put
-in SIMD registers; Taichi 1.7.4's CPU backend keeps them scalar, see README's Performance section),
-and one worker (one CPU thread, one GPU invocation) transforms its sequences serially through the
-stages while they stay in cache. The stages are Stockham autosort (natural order in and out, no bit
+butterfly works on ``L`` sequences at once, and one worker (one CPU thread, one GPU invocation)
+transforms its sequences serially through the stages while they stay in cache. The stages are Stockham autosort (natural order in and out, no bit
 reversal), ping-ponging between the two halves of the scratch.
+
+Two forms of the same stages (:func:`stages_func`): a flat float32 scratch indexed lane by lane (every
+arch; on CPU Taichi 1.7.4 leaves it scalar, because it splits vector stores into scalar ones and
+reloads the array pointer after each), and, on CPU, a scratch of ``L``-vectors in kernels compiled
+under :func:`vector_codegen`, where each load and store is one SIMD instruction.
 
 Conventions are NumPy's: forward ``X[k] = sum_n x[n] exp(-2 pi i k n / N)``; the inverse here is
 unnormalised (``N * numpy.fft.ifft``), callers fold ``1/N`` into another step.

@@ -28,6 +28,12 @@ module computes them with Taichi kernels:
 
 * :class:`TemplateMatcher` keeps the template's spectrum, statistics and all work buffers, so a
   tracker pays only the per-frame transforms.
+* On CPU the FFT path and its denominators run in "vector" forms (``*_v``, ``_inv_std_kernel_x``):
+  8-lane vector-typed work arrays in kernels compiled under :func:`._fft.vector_codegen`, so their
+  loads and stores are SIMD instructions (Taichi 1.7.4 scalarises vector stores otherwise). The
+  spectrum between the passes is kept as 8-row vectors (row-group layout), colour frames are
+  de-interleaved once, and the denominators take 8 columns per vector (prefix sums along the row).
+  Same contract and tests; ``TemplateMatcher`` picks the forms by arch.
 """
 
 import contextlib
@@ -1023,7 +1029,7 @@ class TemplateMatcher:
         """Correlation surface of one image ``(sh, sw)`` or of a batch ``(T, sh, sw)``, float32."""
         ensure_init()
         batched, T = self._check(image)
-        H, W, C, h, w = self._H, self._W, self._C, self._h, self._w
+        H, W, C = self._H, self._W, self._C
         oh, ow = self.surface_shape
         frames = np.ascontiguousarray(image).reshape(T, H, W, C)
         if current_arch() != "cpu" and frames.dtype != np.float32:

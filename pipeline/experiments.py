@@ -705,7 +705,7 @@ def _mc_experiment(cfg, out, name, background, people):
     from .figures_vibration import panel_grid, trajectory
     from .metrics import box_metrics
     from .synth_hfr import render_multicopter_scene
-    from .tracking import FusionTracker, TemplateTracker
+    from .tracking import FusionTracker
 
     S = cfg.mc_size
     fps = MC_PARAMS["fps"]

@@ -607,7 +607,7 @@ def render_multicopter_scene(size=(192, 192), fps=1000.0, duration=0.5, *, n_fra
                 al = _shift_window(alpha, dx, 0.0, H, W, pad)
                 img = img * (1 - al) + lv * al
             if walkers:
-                segs, levels = [], []
+                segs = []
                 cov_all = np.zeros((H, W))
                 val = np.zeros((H, W))
                 for x0, v, ground, hgt, phase, lev in walkers:
