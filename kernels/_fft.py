@@ -30,6 +30,7 @@ __all__ = ["fft", "twiddles", "stages_func", "vector_scratch", "vector_codegen",
 
 
 _SIN60 = float(np.sin(np.pi / 3))
+_RSQRT2 = float(np.sqrt(0.5))
 
 
 def is_pow2(n):
@@ -73,7 +74,7 @@ def plan(n):
     out = []
     span, stride = n, 1
     while span > 1:
-        r = 4 if span % 4 == 0 else (2 if span % 2 == 0 else 3)
+        r = 8 if span % 8 == 0 else (4 if span % 4 == 0 else (2 if span % 2 == 0 else 3))
         out.append((r, span, stride))
         span //= r
         stride *= r
@@ -116,6 +117,19 @@ def stages_func(n, lanes, inverse, start, vector=False):
     stages = plan(n)
 
     @ti.func
+    def dft4(ar, ai, br, bi, cr, ci, dr, di):
+        """Length-4 transform of (a, b, c, d) in this direction: lists of real and imaginary parts."""
+        apcr = ar + cr
+        apci = ai + ci
+        amcr = ar - cr
+        amci = ai - ci
+        bpdr = br + dr
+        bpdi = bi + di
+        jr = (di - bi) * sign  # j (b - d), j = +i forward and -i inverse
+        ji = (br - dr) * sign
+        return [apcr + bpdr, amcr - jr, apcr - bpdr, amcr + jr], [apci + bpdi, amci - ji, apci - bpdi, amci + ji]
+
+    @ti.func
     def run(S: ti.template(), wkr, twr: ti.template(), twi: ti.template()):
         b0 = wkr * (2 * blk)
         for si in ti.static(range(len(stages))):
@@ -124,7 +138,38 @@ def stages_func(n, lanes, inverse, start, vector=False):
             dst = ti.static((1 - (start + si) % 2) * blk)
             step = ti.static(n // span)  # twiddle index step
             sl = ti.static(stride * E)
-            if ti.static(r == 4):
+            if ti.static(r == 8):
+                n8 = ti.static(span // 8)
+                for p in range(n8):
+                    ia = src + p * sl
+                    io = dst + 8 * p * sl
+                    for ql in range(sl):
+                        xr = [S[b0 + ia + m * n8 * sl + ql] for m in ti.static(range(8))]
+                        xi = [S[b0 + half_len + ia + m * n8 * sl + ql] for m in ti.static(range(8))]
+                        # two length-4 transforms (even and odd inputs), as in the radix-4 stage
+                        er, ei = dft4(xr[0], xi[0], xr[2], xi[2], xr[4], xi[4], xr[6], xi[6])
+                        orr, oi = dft4(xr[1], xi[1], xr[3], xi[3], xr[5], xi[5], xr[7], xi[7])
+                        # W8^k O_k: W8 = (1 - i sign) / sqrt 2, W8^2 = -i sign, W8^3 = (-1 - i sign) / sqrt 2
+                        tr = [orr[0],
+                              (orr[1] + sign * oi[1]) * _RSQRT2,
+                              sign * oi[2],
+                              (sign * oi[3] - orr[3]) * _RSQRT2]
+                        tq = [oi[0],
+                              (oi[1] - sign * orr[1]) * _RSQRT2,
+                              -sign * orr[2],
+                              (oi[3] + sign * orr[3]) * -_RSQRT2]  # no unary minus on vectors (see jr)
+                        for k in ti.static(range(8)):
+                            yr = er[k % 4] + tr[k % 4] if ti.static(k < 4) else er[k % 4] - tr[k % 4]
+                            yi = ei[k % 4] + tq[k % 4] if ti.static(k < 4) else ei[k % 4] - tq[k % 4]
+                            if ti.static(k == 0):
+                                S[b0 + io + ql] = yr
+                                S[b0 + half_len + io + ql] = yi
+                            else:
+                                wr = twr[k * p * step]
+                                wi = twi[k * p * step] * sign
+                                S[b0 + io + k * sl + ql] = wr * yr - wi * yi
+                                S[b0 + half_len + io + k * sl + ql] = wr * yi + wi * yr
+            elif ti.static(r == 4):
                 n1 = ti.static(span // 4)
                 for p in range(n1):
                     w1r = twr[p * step]

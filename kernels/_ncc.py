@@ -218,7 +218,7 @@ def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype
 
 
 @functools.lru_cache(maxsize=None)
-def _inv_std_kernel_x(s, planar=False):
+def _inv_std_kernel_x(s, planar=False, integer=False):
     """CPU denominators with lanes over 8 consecutive columns, for templates with ``w % 8 == s``.
 
     Per output row: the column sums of I and I^2 slide down one row (vector over x), an exclusive
@@ -229,14 +229,19 @@ def _inv_std_kernel_x(s, planar=False):
     input are exact, as in the scalar form (float input may differ from it in the last bits: the
     sums are grouped differently). ``planar``: the image is ``(T * C, H, W, 1)``, one plane after the
     other (colour frames de-interleaved, so that 8 columns are one contiguous load).
+    ``integer`` (uint8 input with ``h * w * 255^2 < 2^32``): the column and prefix sums are uint32,
+    eight to a register, in wrapping arithmetic. The prefix sums overflow, but every window sum
+    (a difference of two of them) is exact modulo 2^32 and smaller than 2^32, so it is the exact
+    integer; the variance is then formed in float64 like the scalar form, with the same values.
     """
-    V64 = ti.types.vector(_LV, ti.f64)
+    ST = ti.u32 if integer else ti.f64  # type of the sums
+    VS = ti.types.vector(_LV, ST)
     V32 = ti.types.vector(_LV, ti.f32)
 
     @ti.func
     def shifted(v, d: ti.template()):
         """``v`` moved up by ``d`` lanes, zeros below (lists built at compile time)."""
-        return ti.Vector([0.0] * d + [v[l] for l in ti.static(range(_LV - d))], ti.f64)
+        return ti.Vector([ti.cast(0, ST)] * d + [v[l] for l in ti.static(range(_LV - d))], ST)
 
     @ti.func
     def scan_excl(v):
@@ -250,23 +255,23 @@ def _inv_std_kernel_x(s, planar=False):
     @ti.func
     def funnel(a, b):
         """Lanes s .. s+7 of the 16 lanes (a, b)."""
-        return ti.Vector([a[l + s] for l in ti.static(range(_LV - s))] + [b[l] for l in ti.static(range(s))], ti.f64)
+        return ti.Vector([a[l + s] for l in ti.static(range(_LV - s))] + [b[l] for l in ti.static(range(s))], ST)
 
     @ti.func
     def row8(img: ti.template(), t, y, xb, c, W):
-        """Columns 8 xb .. 8 xb + 7 of row y as float64 (a plain vector load inside the frame)."""
-        v = ti.Vector.zero(ti.f64, _LV)
+        """Columns 8 xb .. 8 xb + 7 of row y as sums' type (a plain vector load inside the frame)."""
+        v = ti.Vector.zero(ST, _LV)
         x0 = xb * _LV
         if x0 + _LV <= W:
-            v = ti.Vector([ti.cast(img[t, y, x0 + l, c], ti.f64) for l in ti.static(range(_LV))])
+            v = ti.Vector([ti.cast(img[t, y, x0 + l, c], ST) for l in ti.static(range(_LV))])
         else:
-            v = ti.Vector([ti.cast(img[t, y, ti.min(x0 + l, W - 1), c], ti.f64) for l in ti.static(range(_LV))])
+            v = ti.Vector([ti.cast(img[t, y, ti.min(x0 + l, W - 1), c], ST) for l in ti.static(range(_LV))])
         return v
 
     @ti.kernel
     def k(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=V32, ndim=3),
-          c1: ti.types.ndarray(dtype=V64, ndim=2), c2: ti.types.ndarray(dtype=V64, ndim=2),
-          p1: ti.types.ndarray(dtype=V64, ndim=2), p2: ti.types.ndarray(dtype=V64, ndim=2),
+          c1: ti.types.ndarray(dtype=VS, ndim=2), c2: ti.types.ndarray(dtype=VS, ndim=2),
+          p1: ti.types.ndarray(dtype=VS, ndim=2), p2: ti.types.ndarray(dtype=VS, ndim=2),
           rbuf: ti.types.ndarray(dtype=V32, ndim=2),
           T: ti.i32, H: ti.i32, W: ti.i32, C: ti.i32, h: ti.i32, w: ti.i32,
           nch: ti.i32, workers: ti.i32, rtol: ti.f64):
@@ -296,8 +301,8 @@ def _inv_std_kernel_x(s, planar=False):
                         if y < oh:
                             for xb in range(wb):
                                 if y == rg0 * _LV:
-                                    s1 = ti.Vector.zero(ti.f64, _LV)
-                                    s2 = ti.Vector.zero(ti.f64, _LV)
+                                    s1 = ti.Vector.zero(ST, _LV)
+                                    s2 = ti.Vector.zero(ST, _LV)
                                     for r in range(h):
                                         v = row8(img, t, y + r, xb, c, W)
                                         s1 = s1 + v
@@ -309,8 +314,8 @@ def _inv_std_kernel_x(s, planar=False):
                                     b = row8(img, t, y - 1, xb, c, W)
                                     c1[wkr, xb] = c1[wkr, xb] + (a - b)
                                     c2[wkr, xb] = c2[wkr, xb] + (a * a - b * b)
-                            carry1 = ti.f64(0.0)
-                            carry2 = ti.f64(0.0)
+                            carry1 = ti.cast(0, ST)
+                            carry2 = ti.cast(0, ST)
                             for xb in range(wb):
                                 v1 = c1[wkr, xb]
                                 v2 = c2[wkr, xb]
@@ -320,14 +325,16 @@ def _inv_std_kernel_x(s, planar=False):
                                 p2[wkr, xb] = e2 + carry2
                                 carry1 += e1[_LV - 1] + v1[_LV - 1]
                                 carry2 += e2[_LV - 1] + v2[_LV - 1]
-                            p1[wkr, wb] = ti.Vector.zero(ti.f64, _LV) + carry1
-                            p2[wkr, wb] = ti.Vector.zero(ti.f64, _LV) + carry2
-                            p1[wkr, wb + 1] = ti.Vector.zero(ti.f64, _LV) + carry1
-                            p2[wkr, wb + 1] = ti.Vector.zero(ti.f64, _LV) + carry2
+                            p1[wkr, wb] = ti.Vector.zero(ST, _LV) + carry1
+                            p2[wkr, wb] = ti.Vector.zero(ST, _LV) + carry2
+                            p1[wkr, wb + 1] = ti.Vector.zero(ST, _LV) + carry1
+                            p2[wkr, wb + 1] = ti.Vector.zero(ST, _LV) + carry2
                             for ob in range(ob_n):
                                 q = ob + q0
-                                a1 = funnel(p1[wkr, q], p1[wkr, q + 1]) - p1[wkr, ob]
-                                a2 = funnel(p2[wkr, q], p2[wkr, q + 1]) - p2[wkr, ob]
+                                w1 = funnel(p1[wkr, q], p1[wkr, q + 1]) - p1[wkr, ob]
+                                w2 = funnel(p2[wkr, q], p2[wkr, q + 1]) - p2[wkr, ob]
+                                a1 = ti.Vector([ti.cast(w1[l], ti.f64) for l in ti.static(range(_LV))])
+                                a2 = ti.Vector([ti.cast(w2[l], ti.f64) for l in ti.static(range(_LV))])
                                 var = a2 - a1 * a1 / n
                                 ok = (var > rtol * a2) & (var > 0.0)
                                 vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
@@ -801,6 +808,55 @@ def _stats_kernel(s: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, nd
         rsq[t, y] = b
 
 
+@ti.kernel
+def _stats_kernel_v(s: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
+                    T: ti.i32, sh: ti.i32, sw: ti.i32, x0: ti.i32, x1: ti.i32):
+    """CPU form of :func:`_stats_kernel` (compiled under ``_fft.vector_codegen``): 8 columns per
+    vector. Each lane keeps its first maximum (strict ``>``), the lanes are merged by value and then
+    by the smaller column, and the tail columns after them, so the argmax is the row's first
+    maximum exactly as in the scalar form; the float64 sums are grouped by lane."""
+    for it in range(T * sh):
+        t = it // sh
+        y = it % sh
+        nb = sw // 8
+        vs = ti.Vector.zero(ti.f64, 8)
+        vq = ti.Vector.zero(ti.f64, 8)
+        vbest = ti.Vector.zero(ti.f32, 8) - 3.0e38
+        varg = ti.Vector.zero(ti.i32, 8) + sw
+        lane = ti.Vector([l for l in ti.static(range(8))], ti.i32)
+        for b in range(nb):
+            v = ti.Vector([s[t, y, b * 8 + l] for l in ti.static(range(8))])
+            d = ti.Vector([ti.cast(v[l], ti.f64) for l in ti.static(range(8))])
+            vs = vs + d
+            vq = vq + d * d
+            xs = lane + b * 8
+            better = (xs >= x0) & (xs < x1) & (v > vbest)
+            vbest = ti.select(better, v, vbest)
+            varg = ti.select(better, xs, varg)
+        best = ti.f32(-3.0e38)
+        arg = sw
+        for l in ti.static(range(8)):
+            if vbest[l] > best or (vbest[l] == best and varg[l] < arg):
+                best = vbest[l]
+                arg = varg[l]
+        a = vs.sum()
+        q = vq.sum()
+        for x in range(nb * 8, sw):
+            v = s[t, y, x]
+            a += ti.cast(v, ti.f64)
+            q += ti.cast(v, ti.f64) * ti.cast(v, ti.f64)
+            if x >= x0 and x < x1 and v > best:
+                best = v
+                arg = x
+        if arg == sw:  # region empty in this row: as the scalar form, report its first column
+            best = s[t, y, x0]
+            arg = x0
+        rmax[t, y] = best
+        rarg[t, y] = arg
+        rsum[t, y] = a
+        rsq[t, y] = q
+
+
 def surface_stats(surface, region=None):
     """Maximum, argmax (``cv2.minMaxLoc`` ties), mean and standard deviation of a surface.
 
@@ -827,7 +883,11 @@ def surface_stats(surface, region=None):
     rarg = np.empty((T, sh), np.int32)
     rsum = np.empty((T, sh), np.float64)
     rsq = np.empty((T, sh), np.float64)
-    _stats_kernel(s, rmax, rarg, rsum, rsq, T, sh, sw, x0, x1)
+    if current_arch() == "cpu":
+        with _fft.vector_codegen():
+            _stats_kernel_v(s, rmax, rarg, rsum, rsq, T, sh, sw, x0, x1)
+    else:
+        _stats_kernel(s, rmax, rarg, rsum, rsq, T, sh, sw, x0, x1)
     sub = rmax[:, y0:y1]
     iy = np.argmax(sub, axis=1)  # first row holding the maximum, as minMaxLoc's row-major scan
     ts = np.arange(T)
@@ -1078,15 +1138,17 @@ class TemplateMatcher:
         wk = _workers(P * nch)
         if vec:
             wb = -(-W // _LV)
-            key = ("denv", wk, W, ow)
+            integer = frames.dtype == np.uint8 and h * w * 255 * 255 < 2**32
+            st = ti.u32 if integer else ti.f64
+            key = ("denv", wk, W, ow, integer)
             if key not in self._bufs:
                 mk = ti.Vector.ndarray
-                self._bufs[key] = (mk(_LV, ti.f64, shape=(wk, wb)), mk(_LV, ti.f64, shape=(wk, wb)),
-                                   mk(_LV, ti.f64, shape=(wk, wb + 2)), mk(_LV, ti.f64, shape=(wk, wb + 2)),
+                self._bufs[key] = (mk(_LV, st, shape=(wk, wb)), mk(_LV, st, shape=(wk, wb)),
+                                   mk(_LV, st, shape=(wk, wb + 2)), mk(_LV, st, shape=(wk, wb + 2)),
                                    mk(_LV, ti.f32, shape=(wk, _LV * -(-ow // _LV))))
             c1, c2, p1, p2, rbuf = self._bufs[key]
             with _fft.vector_codegen():
-                _inv_std_kernel_x(w % _LV, planar is not None)(frames if planar is None else planar, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
+                _inv_std_kernel_x(w % _LV, planar is not None, integer)(frames if planar is None else planar, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
                                            ZERO_VARIANCE_RTOL)
             return inv
         c1 = self._buf("c1", ti.f64, (wk, W))

@@ -35,8 +35,9 @@ def test_fft_batch_shapes_and_real_input(rng):
 
 
 def test_fft_plan_and_errors():
-    assert [r for r, _, _ in _fft.plan(512)] == [4, 4, 4, 4, 2]
-    assert [r for r, _, _ in _fft.plan(384)] == [4, 4, 4, 2, 3]
+    assert [r for r, _, _ in _fft.plan(512)] == [8, 8, 8]
+    assert [r for r, _, _ in _fft.plan(384)] == [8, 8, 2, 3]
+    assert [r for r, _, _ in _fft.plan(96)] == [8, 4, 3]
     assert _fft.next_pow2(480) == 512 and _fft.next_pow2(1) == 1 and _fft.is_pow2(64)
     assert _fft.next_fft_size(328, 8) == 384 and _fft.next_fft_size(720) == 768
     assert _fft.next_fft_size(13, 8) == 16 and _fft.next_fft_size(20, 8) == 24
