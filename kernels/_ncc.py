@@ -40,6 +40,7 @@ import contextlib
 import functools
 import math
 
+import cv2
 import numpy as np
 import taichi as ti
 
@@ -729,17 +730,23 @@ def _cols_kernel_v(N0, N1, template_mode, L):
 
 
 @functools.lru_cache(maxsize=None)
-def _rows_inv_kernel_v(N1, L, C):
+def _rows_inv_kernel_v(N1, L, C, with_stats=False):
     """CPU form of :func:`_rows_inv_kernel` for ``C`` channels: each channel is transformed in its own
     scratch slot, then normalisation, clipping and the channel mean run on whole vectors (``inv`` in
-    row-group layout), and each output row group is written once."""
+    row-group layout), and each output row group is written once. ``with_stats``: also the per-row
+    partials of :func:`_stats_kernel` (max and first argmax over columns [x0, x1), float64 sum and
+    sum of squares in column order), from the values while they are in registers: the same numbers
+    as running that kernel on the surface afterwards (scores are finite, so every row's range has a
+    maximum above the start value)."""
     assert L == VL
     run = _fft.stages_func(N1, L, True, 0, vector=True)
     fin = _fft.end_half(N1, 0) * 2 * N1
 
     @ti.kernel
     def k(Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1), twr: arr1f, twi: arr1f, inv: _vec_arr(3),
-          rinv: arr1f, out: arr3f, T: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32):
+          rinv: arr1f, out: arr3f, T: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32,
+          rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
+          x0: ti.i32, x1: ti.i32):
         G = (oh + L - 1) // L
         items = T * G
         inv_c = 1.0 / C
@@ -757,6 +764,10 @@ def _rows_inv_kernel_v(N1, L, C):
                         S[sb + x] = Zre[p, rg, x]
                         S[sb + N1 + x] = Zim[p, rg, x]
                     run(S, slot, twr, twi)
+                vs = ti.Vector.zero(ti.f64, L)
+                vq = ti.Vector.zero(ti.f64, L)
+                vbest = ti.Vector.zero(ti.f32, L) - 3.0e38
+                varg = ti.Vector.zero(ti.i32, L) + x0
                 for x in range(ow):
                     acc = ti.Vector.zero(ti.f32, L)
                     for c in ti.static(range(C)):
@@ -771,6 +782,13 @@ def _rows_inv_kernel_v(N1, L, C):
                             acc = s
                         else:
                             acc = acc + s
+                    if ti.static(with_stats):
+                        d = ti.Vector([ti.cast(acc[l], ti.f64) for l in ti.static(range(L))])
+                        vs = vs + d
+                        vq = vq + d * d
+                        better = (acc > vbest) & (x >= x0) & (x < x1)
+                        vbest = ti.select(better, acc, vbest)
+                        varg = ti.select(better, x, varg)
                     if y0 + L <= oh:
                         for l in ti.static(range(L)):
                             out[t, y0 + l, x] = acc[l]
@@ -778,6 +796,13 @@ def _rows_inv_kernel_v(N1, L, C):
                         for l in ti.static(range(L)):
                             if y0 + l < oh:
                                 out[t, y0 + l, x] = acc[l]
+                if ti.static(with_stats):
+                    for l in ti.static(range(L)):
+                        if y0 + l < oh:
+                            rmax[t, y0 + l] = vbest[l]
+                            rarg[t, y0 + l] = varg[l]
+                            rsum[t, y0 + l] = vs[l]
+                            rsq[t, y0 + l] = vq[l]
                 it += workers
 
     return k
@@ -888,6 +913,12 @@ def surface_stats(surface, region=None):
             _stats_kernel_v(s, rmax, rarg, rsum, rsq, T, sh, sw, x0, x1)
     else:
         _stats_kernel(s, rmax, rarg, rsum, rsq, T, sh, sw, x0, x1)
+    return _combine_stats(rmax, rarg, rsum, rsq, sh, sw, y0, y1, batched)
+
+
+def _combine_stats(rmax, rarg, rsum, rsq, sh, sw, y0, y1, batched):
+    """SurfaceStats from per-row partials (``(T, sh)`` arrays) of rows y0 .. y1-1 (max) and all (moments)."""
+    T = rmax.shape[0]
     sub = rmax[:, y0:y1]
     iy = np.argmax(sub, axis=1)  # first row holding the maximum, as minMaxLoc's row-major scan
     ts = np.arange(T)
@@ -1046,12 +1077,12 @@ class TemplateMatcher:
             self._bufs[key] = (ti.Vector.ndarray(VL, ti.f32, shape=shape), ti.Vector.ndarray(VL, ti.f32, shape=shape))
         return self._bufs[key]
 
-    def _fft_kernels(self, template_mode=False, planar=False):
+    def _fft_kernels(self, template_mode=False, planar=False, stats=False):
         """(rows forward, columns, rows inverse) kernels and the context to launch them in."""
         g, L = self._g, self._L
         if self._vec:
             return (_rows_fwd_kernel_v(g["N1"], L, planar), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
-                    _rows_inv_kernel_v(g["N1"], L, self._C), _fft.vector_codegen())
+                    _rows_inv_kernel_v(g["N1"], L, self._C, stats), _fft.vector_codegen())
         return (_rows_fwd_kernel(g["N1"], L), _cols_kernel(g["N0"], g["N1"], template_mode, L),
                 _rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
 
@@ -1087,6 +1118,11 @@ class TemplateMatcher:
 
     def surface(self, image):
         """Correlation surface of one image ``(sh, sw)`` or of a batch ``(T, sh, sw)``, float32."""
+        return self._surface(image)
+
+    def _surface(self, image, partials=None):
+        """:meth:`surface`; ``partials = (rmax, rarg, rsum, rsq, x0, x1)`` (``(T, sh)`` arrays) are
+        filled with the per-row statistics by the CPU FFT path when given."""
         ensure_init()
         batched, T = self._check(image)
         H, W, C = self._H, self._W, self._C
@@ -1109,7 +1145,8 @@ class TemplateMatcher:
             t1 = min(T, t0 + per)
             chunk = frames[t0:t1]
             res = out[t0:t1] if current_arch() == "cpu" else np.empty((t1 - t0, oh, ow), np.float32)
-            self._run(chunk, res)
+            part = None if partials is None else tuple(a[t0:t1] for a in partials[:4]) + tuple(partials[4:])
+            self._run(chunk, res, part)
             if res is not out[t0:t1]:
                 out[t0:t1] = res
         return out if batched else out[0]
@@ -1156,14 +1193,21 @@ class TemplateMatcher:
         _inv_std_kernel(frames, inv, c1, c2, Tn, H, W, C, h, w, nch, wk, ZERO_VARIANCE_RTOL)
         return inv
 
-    def _run(self, frames, out):
+    def _run(self, frames, out, partials=None):
         Tn = frames.shape[0]
         C, h, w, H = self._C, self._h, self._w, self._H
         oh, ow = self.surface_shape
         planar = None
         if self._vec and C > 1 and self.method == "fft":
             # de-interleave the colour planes once: then every kernel reads 8 columns as one load
-            planar = np.ascontiguousarray(np.moveaxis(frames, 3, 1)).reshape(Tn * C, H, self._W, 1)
+            # (cv2.split into a kept buffer: 0.09 ms a 640x480 frame here, NumPy's moveaxis copy 0.38)
+            key = ("planar", Tn, frames.dtype.str)
+            buf = self._bufs.get(key)
+            if buf is None:
+                buf = self._bufs[key] = np.empty((Tn, C, H, self._W), frames.dtype)
+            for t in range(Tn):
+                cv2.split(frames[t], [buf[t, c] for c in range(C)])
+            planar = buf.reshape(Tn * C, H, self._W, 1)
         inv = self._inv_std(frames, Tn, planar)
         if self.method == "direct":
             _direct_kernel(frames, self._tz, self._mu, inv, self._rinv, out, Tn, C, h, w, oh, ow)
@@ -1178,19 +1222,37 @@ class TemplateMatcher:
         S2 = self._scratch("s2", wk2, N0)
         wk3 = _workers(Tn * ((oh + L - 1) // L))
         S3 = self._scratch("s3", wk3 * (C if self._vec else 1), N1)
-        rows_fwd, cols, rows_inv, ctx = self._fft_kernels(planar=planar is not None)
+        rows_fwd, cols, rows_inv, ctx = self._fft_kernels(planar=planar is not None, stats=partials is not None)
         with ctx:
             rows_fwd(frames if planar is None else planar, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
             cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
             if self._vec:
-                rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3)
+                if partials is None:
+                    if "nostats" not in self._bufs:
+                        self._bufs["nostats"] = (np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int32),
+                                                 np.zeros((1, 1)), np.zeros((1, 1)), 0, 1)
+                    part = self._bufs["nostats"]
+                else:
+                    part = tuple(np.ascontiguousarray(a) for a in partials[:4]) + tuple(partials[4:])
+                rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *part)
             else:
                 rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
 
     def stats(self, image, region=None):
-        """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`)."""
-        s = self.surface(image)
-        return s, surface_stats(s, region)
+        """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`).
+
+        On CPU with the FFT path the per-row statistics come out of the last surface pass (the same
+        numbers, one pass over the surface fewer)."""
+        if not (self._vec and self.method == "fft"):
+            s = self.surface(image)
+            return s, surface_stats(s, region)
+        batched, T = self._check(image)
+        sh, sw = self.surface_shape
+        x0, y0, x1, y1 = check_region(region, sh, sw)
+        partials = (np.empty((T, sh), np.float32), np.empty((T, sh), np.int32),
+                    np.empty((T, sh), np.float64), np.empty((T, sh), np.float64), x0, x1)
+        s = self._surface(image, partials)
+        return s, _combine_stats(*partials[:4], sh, sw, y0, y1, batched)
 
 
 def match_template(image, template, *, method="auto"):

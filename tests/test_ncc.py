@@ -239,3 +239,21 @@ def test_errors(rng, impl):
         with pytest.raises(exc) as info:
             fn()
         assert words.lower() in str(info.value).lower(), (words, str(info.value))
+
+
+@pytest.mark.parametrize("channels", [1, 3])
+def test_matcher_stats_equal_surface_stats(rng, channels):
+    # on CPU the FFT path takes the statistics from its last pass; they must be surface_stats' numbers
+    shape = (40, 52) if channels == 1 else (40, 52, 3)
+    img = rng.integers(0, 256, (3,) + shape, dtype=np.uint8)
+    tpl = np.ascontiguousarray(img[1, 5:17, 9:22])
+    m = kernels.TemplateMatcher(tpl, shape, method="fft")
+    for region in (None, (3, 2, 11, 9)):
+        s, st = m.stats(img, region)
+        want = kernels.surface_stats(s, region)
+        np.testing.assert_array_equal(s, m.surface(img))
+        for name in ("max", "x", "y"):
+            np.testing.assert_array_equal(getattr(st, name), getattr(want, name), err_msg=name)
+        np.testing.assert_allclose(st.mean, want.mean, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(st.std, want.std, rtol=0, atol=1e-12)
+    assert (st.x[1], st.y[1]) == (9, 5) and st.max[1] > 1 - 1e-5
