@@ -19,6 +19,11 @@ def _shape(a):
     return "x".join(str(s) for s in a.shape) if a.ndim else "scalar"
 
 
+#: Largest magnitude accepted in float32 frames: far above any brightness, far below where sums of a
+#: few hundred frames' ranges (or squares in the correlation kernels' float64 sums) overflow.
+FLOAT_FRAME_LIMIT = 1e30
+
+
 def as_frames(frames, name="frames", ndim=3, allow_float64=False):
     """Check a stack of frames: ndarray of ``ndim`` dims, dtype uint8/uint16/float32, finite.
 
@@ -54,9 +59,14 @@ def as_frames(frames, name="frames", ndim=3, allow_float64=False):
         raise TypeError(f"{name} must have dtype {_FRAME_DTYPE_NAMES}; got {frames.dtype}")
     if frames.size == 0:
         raise ValueError(f"{name} must not be empty; got shape {frames.shape}")
-    if frames.dtype == np.float32 and frames.size and not np.isfinite(frames).all():
-        bad = np.argwhere(~np.isfinite(frames))[0]
-        raise ValueError(f"{name} must be finite; found {frames[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+    if frames.dtype == np.float32:
+        lo, hi = float(frames.min()), float(frames.max())  # NaN if any is NaN
+        if not (np.isfinite(lo) and np.isfinite(hi)):
+            bad = np.argwhere(~np.isfinite(frames))[0]
+            raise ValueError(f"{name} must be finite; found {frames[tuple(bad)]} at index {tuple(int(i) for i in bad)}")
+        if max(-lo, hi) > FLOAT_FRAME_LIMIT:
+            raise ValueError(f"{name} must lie within +-{FLOAT_FRAME_LIMIT:g} (float32 window sums and filter states "
+                             f"overflow beyond, giving inf and NaN); got values from {lo:g} to {hi:g}")
     return np.ascontiguousarray(frames)
 
 

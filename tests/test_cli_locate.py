@@ -176,3 +176,14 @@ def test_synth_bad_arguments(tmp_path, capsys, argv, words):
     argv = [str(tmp_path / a) if a.startswith("x.") else a for a in argv]
     rc, _, err = run_cli(["synth", *argv], capsys)
     assert rc == 2 and words in err and len(err.strip().splitlines()) == 1
+
+
+def test_locate_clip_shorter_than_warm_up_says_so(fan_npy, tmp_path, capsys):
+    short = tmp_path / "short.npy"
+    np.save(short, np.load(fan_npy)[:40])
+    out = tmp_path / "run"
+    rc, stdout, err = run_cli(["locate", short, *LOCATE, "--fps", 2000, "--out", out], capsys)
+    assert rc == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == 40 and summary["frames_valid"] == 0
+    assert "fewer than the" in summary["warning"] and "warning: the clip has 40 frames" in err

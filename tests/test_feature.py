@@ -173,6 +173,9 @@ def test_bad_input_is_a_clear_error(arch):
     bad[2, 1, 1] = np.inf
     with pytest.raises(ValueError, match="must be finite"):
         feat.process(bad)
+    bad[2, 1, 1] = 3e37  # finite, but K and G sums would overflow float32
+    with pytest.raises(ValueError, match=r"within \+-1e\+30.*got values from"):
+        feat.process(bad)
     with pytest.raises(TypeError, match="stream's frames are uint8; got a chunk of float32"):
         feat.process(frames.astype(np.float32))
     twin = ref.VibrationFeature(SOS2, (6, 7), 18, 72, 30, 0.5)

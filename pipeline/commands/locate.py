@@ -145,6 +145,12 @@ def locate(input, out, *, fps=None, f0, half_width, order=2, t0=None, dtf=None, 
         })
         if video_writer is not None:
             summary["outputs"]["video"] = video_writer.path
+        if broke is None and result.n_frames and summary["frames_valid"] == 0:
+            # the windows never filled: every row of track.csv is a warm-up row
+            summary["warning"] = (f"the clip has {result.n_frames} frames, fewer than the {loc.warmup_frames()} "
+                                  f"frames of warm-up these parameters need (filter settling + n0 + nf - 1): "
+                                  f"no frame could be evaluated; record longer or shorten --dtf / widen the band")
+            print(f"vibrotrack locate: warning: {summary['warning']}", file=sys.stderr)
         if figures and broke is None:
             from ..figures_vibration import write_figures
 
