@@ -269,13 +269,8 @@ def _inv_std_kernel_x(s, planar=False, integer=False):
             v = ti.Vector([ti.cast(img[t, y, ti.min(x0 + l, W - 1), c], ST) for l in ti.static(range(_LV))])
         return v
 
-    @ti.kernel
-    def k(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=V32, ndim=3),
-          c1: ti.types.ndarray(dtype=VS, ndim=2), c2: ti.types.ndarray(dtype=VS, ndim=2),
-          p1: ti.types.ndarray(dtype=VS, ndim=2), p2: ti.types.ndarray(dtype=VS, ndim=2),
-          rbuf: ti.types.ndarray(dtype=V32, ndim=2),
-          T: ti.i32, H: ti.i32, W: ti.i32, C: ti.i32, h: ti.i32, w: ti.i32,
-          nch: ti.i32, workers: ti.i32, rtol: ti.f64):
+    @ti.func
+    def body(img: ti.template(), inv: ti.template(), c1: ti.template(), c2: ti.template(), p1: ti.template(), p2: ti.template(), rbuf: ti.template(), T, H, W, C, h, w, nch, workers, rtol):
         oh = H - h + 1
         ow = W - w + 1
         n = ti.f64(h * w)
@@ -349,6 +344,17 @@ def _inv_std_kernel_x(s, planar=False, integer=False):
                                 inv[p, rg, x] = ti.Vector([rows[i][j] for i in ti.static(range(_LV))])
                 it += workers
 
+
+    @ti.kernel
+    def k(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=V32, ndim=3),
+          c1: ti.types.ndarray(dtype=VS, ndim=2), c2: ti.types.ndarray(dtype=VS, ndim=2),
+          p1: ti.types.ndarray(dtype=VS, ndim=2), p2: ti.types.ndarray(dtype=VS, ndim=2),
+          rbuf: ti.types.ndarray(dtype=V32, ndim=2),
+          T: ti.i32, H: ti.i32, W: ti.i32, C: ti.i32, h: ti.i32, w: ti.i32,
+          nch: ti.i32, workers: ti.i32, rtol: ti.f64):
+        body(img, inv, c1, c2, p1, p2, rbuf, T, H, W, C, h, w, nch, workers, rtol)
+
+    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
@@ -619,10 +625,8 @@ def _rows_fwd_kernel_v(N1, L, planar=False):
     run = _fft.stages_func(N1, L, False, 0, vector=True)
     fin = _fft.end_half(N1, 0) * 2 * N1
 
-    @ti.kernel
-    def k(img: ti.types.ndarray(ndim=4), mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1),
-          twr: arr1f, twi: arr1f, T: ti.i32, H: ti.i32, C: ti.i32, Wa: ti.i32, xb: ti.i32, Wb: ti.i32,
-          workers: ti.i32):
+    @ti.func
+    def body(img: ti.template(), mu: ti.template(), Zre: ti.template(), Zim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), T, H, C, Wa, xb, Wb, workers):
         G = (H + L - 1) // L
         items = T * C * G
         for wkr in range(workers):
@@ -656,6 +660,14 @@ def _rows_fwd_kernel_v(N1, L, planar=False):
                     Zim[p, rg, x] = S[sb + N1 + fin + x]
                 it += workers
 
+
+    @ti.kernel
+    def k(img: ti.types.ndarray(ndim=4), mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1),
+          twr: arr1f, twi: arr1f, T: ti.i32, H: ti.i32, C: ti.i32, Wa: ti.i32, xb: ti.i32, Wb: ti.i32,
+          workers: ti.i32):
+        body(img, mu, Zre, Zim, S, twr, twi, T, H, C, Wa, xb, Wb, workers)
+
+    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
@@ -675,10 +687,8 @@ def _cols_kernel_v(N0, N1, template_mode, L):
         cols = [Z[p, rg, k0 + j] for j in ti.static(range(L))]
         return [ti.Vector([cols[j][i] for j in ti.static(range(L))]) for i in ti.static(range(L))]
 
-    @ti.kernel
-    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), Tre: arr3f, Tim: arr3f, S: _vec_arr(1),
-          twr: arr1f, twi: arr1f, P: ti.i32, C: ti.i32, Hsrc: ti.i32, oh: ti.i32, scale: ti.f32,
-          workers: ti.i32):
+    @ti.func
+    def body(Zre: ti.template(), Zim: ti.template(), Tre: ti.template(), Tim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), P, C, Hsrc, oh, scale, workers):
         G = N1 // L
         items = P * G
         for wkr in range(workers):
@@ -726,6 +736,14 @@ def _cols_kernel_v(N0, N1, template_mode, L):
                             Zim[p, rg, k0 + j] = ti.Vector([rows_im[i][j] for i in ti.static(range(L))])
                 it += workers
 
+
+    @ti.kernel
+    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), Tre: arr3f, Tim: arr3f, S: _vec_arr(1),
+          twr: arr1f, twi: arr1f, P: ti.i32, C: ti.i32, Hsrc: ti.i32, oh: ti.i32, scale: ti.f32,
+          workers: ti.i32):
+        body(Zre, Zim, Tre, Tim, S, twr, twi, P, C, Hsrc, oh, scale, workers)
+
+    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
@@ -742,11 +760,8 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
     run = _fft.stages_func(N1, L, True, 0, vector=True)
     fin = _fft.end_half(N1, 0) * 2 * N1
 
-    @ti.kernel
-    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1), twr: arr1f, twi: arr1f, inv: _vec_arr(3),
-          rinv: arr1f, out: arr3f, T: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32,
-          rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
-          x0: ti.i32, x1: ti.i32):
+    @ti.func
+    def body(Zre: ti.template(), Zim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), T, oh, ow, owa, workers, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1):
         G = (oh + L - 1) // L
         items = T * G
         inv_c = 1.0 / C
@@ -804,6 +819,51 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
                             rsum[t, y0 + l] = vs[l]
                             rsq[t, y0 + l] = vq[l]
                 it += workers
+
+
+    @ti.kernel
+    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1), twr: arr1f, twi: arr1f, inv: _vec_arr(3),
+          rinv: arr1f, out: arr3f, T: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32,
+          rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
+          x0: ti.i32, x1: ti.i32):
+        body(Zre, Zim, S, twr, twi, inv, rinv, out, T, oh, ow, owa, workers, rmax, rarg, rsum, rsq, x0, x1)
+
+    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
+    return k
+
+
+#: Frames from this size up run the CPU FFT path as one launch (each launch with an array argument costs
+#: ~100 us here; one fused kernel saved ~0.5 ms a 640x480 frame). It compiles once per geometry in ~10 s
+#: (then Taichi's offline cache keeps it), so small frames, where many geometries are common and
+#: the work is short, keep the separately compiled kernels.
+_PIPELINE_MIN_PIXELS = 256 * 256
+
+
+@functools.lru_cache(maxsize=None)
+def _fft_pipeline_kernel_v(N0, N1, C, s, planar, integer, with_stats):
+    """The four CPU FFT-path kernels (denominators, rows forward, columns, rows inverse) as one
+    launch: each launch that takes an array costs ~100 us here, whatever else it does."""
+    inv_std = _inv_std_kernel_x(s, planar, integer).body
+    rows_fwd = _rows_fwd_kernel_v(N1, VL, planar).body
+    cols = _cols_kernel_v(N0, N1, False, VL).body
+    rows_inv = _rows_inv_kernel_v(N1, VL, C, with_stats).body
+    VS = ti.types.vector(_LV, ti.u32 if integer else ti.f64)
+    V32 = ti.types.vector(_LV, ti.f32)
+    sums = ti.types.ndarray(dtype=VS, ndim=2)
+
+    @ti.kernel
+    def k(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=V32, ndim=3),
+          c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
+          mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S1: _vec_arr(1), S2: _vec_arr(1), S3: _vec_arr(1),
+          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: arr3f, Tim: arr3f, rinv: arr1f, out: arr3f,
+          rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
+          T: ti.i32, H: ti.i32, W: ti.i32, h: ti.i32, w: ti.i32, nch: ti.i32, wk0: ti.i32, rtol: ti.f64,
+          Wa: ti.i32, xb: ti.i32, Wb: ti.i32, wk1: ti.i32, oh: ti.i32, wk2: ti.i32, ow: ti.i32, owa: ti.i32,
+          wk3: ti.i32, x0: ti.i32, x1: ti.i32):
+        inv_std(img, inv, c1, c2, p1, p2, rbuf, T, H, W, C, h, w, nch, wk0, rtol)
+        rows_fwd(img, mu, Zre, Zim, S1, tw1r, tw1i, T, H, C, Wa, xb, Wb, wk1)
+        cols(Zre, Zim, Tre, Tim, S2, tw0r, tw0i, T * C, C, H, oh, 1.0, wk2)
+        rows_inv(Zre, Zim, S3, tw1r, tw1i, inv, rinv, out, T, oh, ow, owa, wk3, rmax, rarg, rsum, rsq, x0, x1)
 
     return k
 
@@ -1151,7 +1211,7 @@ class TemplateMatcher:
                 out[t0:t1] = res
         return out if batched else out[0]
 
-    def _inv_std(self, frames, Tn, planar=None):
+    def _inv_std(self, frames, Tn, planar=None, launch=True):
         H, W, C, h, w = self._H, self._W, self._C, self._h, self._w
         oh, ow = self.surface_shape
         P = Tn * C
@@ -1184,6 +1244,9 @@ class TemplateMatcher:
                                    mk(_LV, st, shape=(wk, wb + 2)), mk(_LV, st, shape=(wk, wb + 2)),
                                    mk(_LV, ti.f32, shape=(wk, _LV * -(-ow // _LV))))
             c1, c2, p1, p2, rbuf = self._bufs[key]
+            if not launch:  # the arguments of the single-launch pipeline
+                nch_wk = (nch, wk)
+                return inv, (c1, c2, p1, p2, rbuf), nch_wk, (w % _LV, planar is not None, integer)
             with _fft.vector_codegen():
                 _inv_std_kernel_x(w % _LV, planar is not None, integer)(frames if planar is None else planar, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
                                            ZERO_VARIANCE_RTOL)
@@ -1208,6 +1271,9 @@ class TemplateMatcher:
             for t in range(Tn):
                 cv2.split(frames[t], [buf[t, c] for c in range(C)])
             planar = buf.reshape(Tn * C, H, self._W, 1)
+        if self._vec and self.method == "fft" and H * self._W >= _PIPELINE_MIN_PIXELS:
+            self._run_pipeline(frames if planar is None else planar, Tn, out, planar is not None, partials)
+            return
         inv = self._inv_std(frames, Tn, planar)
         if self.method == "direct":
             _direct_kernel(frames, self._tz, self._mu, inv, self._rinv, out, Tn, C, h, w, oh, ow)
@@ -1237,6 +1303,34 @@ class TemplateMatcher:
                 rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *part)
             else:
                 rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
+
+    def _run_pipeline(self, img, Tn, out, planar, partials):
+        """CPU FFT path: denominators, the three transform passes and (optionally) the per-row
+        statistics in one kernel launch (see :func:`_fft_pipeline_kernel_v`)."""
+        C, H, W, h, w = self._C, self._H, self._W, self._h, self._w
+        oh, ow = self.surface_shape
+        g = self._g
+        N0, N1, P, L = g["N0"], g["N1"], Tn * C, self._L
+        inv, sums, (nch, wk0), variant = self._inv_std(img, Tn, img if planar else None, launch=False)
+        Zre, Zim = self._spectrum_bufs(P)
+        wk1 = _workers(P * ((H + L - 1) // L))
+        wk2 = _workers(P * (N1 // L))
+        wk3 = _workers(Tn * ((oh + L - 1) // L))
+        S1 = self._scratch("s1", wk1, N1)
+        S2 = self._scratch("s2", wk2, N0)
+        S3 = self._scratch("s3", wk3 * C, N1)
+        if partials is None:
+            if "nostats" not in self._bufs:
+                self._bufs["nostats"] = (np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int32),
+                                         np.zeros((1, 1)), np.zeros((1, 1)), 0, 1)
+            part = self._bufs["nostats"]
+        else:
+            part = tuple(np.ascontiguousarray(a) for a in partials[:4]) + tuple(partials[4:])
+        kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None)
+        with _fft.vector_codegen():
+            kern(img, inv, *sums, self._mu, Zre, Zim, S1, S2, S3, *self._tw1, *self._tw0, self._Tre, self._Tim,
+                 self._rinv, out, *part[:4], Tn, H, W, h, w, nch, wk0, ZERO_VARIANCE_RTOL,
+                 g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"], wk3, *part[4:])
 
     def stats(self, image, region=None):
         """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`).

@@ -257,3 +257,24 @@ def test_matcher_stats_equal_surface_stats(rng, channels):
         np.testing.assert_allclose(st.mean, want.mean, rtol=0, atol=1e-12)
         np.testing.assert_allclose(st.std, want.std, rtol=0, atol=1e-12)
     assert (st.x[1], st.y[1]) == (9, 5) and st.max[1] > 1 - 1e-5
+
+
+@pytest.mark.parametrize("channels,dtype", [(1, np.uint8), (3, np.float32)])
+def test_large_frames_single_launch_path(rng, channels, dtype):
+    # frames of >= 256x256 take the one-launch CPU pipeline: same surfaces (cv2) and same statistics
+    shape = (256, 272) if channels == 1 else (256, 272, 3)
+    img = _image(rng, dtype, (2,) + shape)
+    tpl = np.ascontiguousarray(img[1, 40:73, 100:141])
+    m = kernels.TemplateMatcher(tpl, shape, method="fft")
+    s, st = m.stats(img, None if channels == 3 else (90, 30, 20, 20))
+    for t in range(2):
+        want = np.mean([ref.match_template(np.ascontiguousarray(img[t][..., c]), np.ascontiguousarray(tpl[..., c]))
+                        for c in range(channels)], axis=0) if channels == 3 else ref.match_template(img[t], tpl)
+        np.testing.assert_allclose(s[t], want, atol=1e-4)
+    np.testing.assert_array_equal(s, m.surface(img))
+    again = kernels.surface_stats(s, None if channels == 3 else (90, 30, 20, 20))
+    np.testing.assert_array_equal(st.x, again.x)
+    np.testing.assert_array_equal(st.y, again.y)
+    np.testing.assert_array_equal(st.max, again.max)
+    np.testing.assert_allclose(st.std, again.std, rtol=0, atol=1e-12)
+    assert (st.x[1], st.y[1]) == (100, 40)
