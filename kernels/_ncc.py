@@ -139,83 +139,8 @@ def _inv_std_kernel(img: ti.types.ndarray(ndim=4), inv: arr3f, c1: arr2d, c2: ar
             it += workers
 
 
-_LV = 8  # output rows per vector in the CPU form of the denominators
+_LV = 8  # lanes of the CPU form of the denominators (8 columns a vector)
 _TINY = float(np.finfo(np.float32).tiny)  # keeps 1/sqrt finite in lanes that are then zeroed
-
-
-@ti.kernel
-def _inv_std_kernel_v(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f32), ndim=3),
-                      c1: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f64), ndim=2),
-                      c2: ti.types.ndarray(dtype=ti.types.vector(_LV, ti.f64), ndim=2),
-                      T: ti.i32, H: ti.i32, W: ti.i32, C: ti.i32, h: ti.i32, w: ti.i32,
-                      nch: ti.i32, workers: ti.i32, rtol: ti.f64):
-    """CPU form of :func:`_inv_std_kernel` (compiled under ``_fft.vector_codegen``), same numbers.
-
-    A worker takes its chunk's output rows 8 at a time as the lanes of one vector: the column sums
-    of the 8 rows are made by the same row-by-row sliding as the scalar form (so every sum is the
-    same float64 value), then the whole sliding along the rows, the variance and ``1 / sqrt`` run
-    as vector operations. ``inv`` is in the FFT kernels' row-group layout ``(P, ceil(oh / 8), ow)``
-    of 8-vectors (lanes past ``oh`` hold unused values); chunks are whole row groups.
-    """
-    oh = H - h + 1
-    ow = W - w + 1
-    n = ti.f64(h * w)
-    items = T * C * nch
-    for wkr in range(workers):
-        it = wkr
-        while it < items:
-            p = it // nch
-            ch = it % nch
-            t = p // C
-            c = p % C
-            n_rg = (oh + _LV - 1) // _LV
-            y0 = (ch * n_rg // nch) * _LV
-            y1 = ti.min(((ch + 1) * n_rg // nch) * _LV, oh)
-            yb = y0
-            while yb < y1:
-                for x in range(W):
-                    s1 = ti.f64(0.0)
-                    s2 = ti.f64(0.0)
-                    if yb == y0:
-                        for i in range(h):
-                            v = ti.cast(img[t, yb + i, x, c], ti.f64)
-                            s1 += v
-                            s2 += v * v
-                    else:
-                        # row yb from row yb - 1 (lane 7 of the previous group)
-                        a = ti.cast(img[t, yb + h - 1, x, c], ti.f64)
-                        b = ti.cast(img[t, yb - 1, x, c], ti.f64)
-                        s1 = c1[wkr, x][_LV - 1] + (a - b)
-                        s2 = c2[wkr, x][_LV - 1] + (a * a - b * b)
-                    v1 = ti.Vector.zero(ti.f64, _LV)
-                    v2 = ti.Vector.zero(ti.f64, _LV)
-                    v1[0] = s1
-                    v2[0] = s2
-                    for l in ti.static(range(1, _LV)):
-                        # rows past the chunk are computed from clamped rows and never stored
-                        a = ti.cast(img[t, ti.min(yb + l + h - 1, H - 1), x, c], ti.f64)
-                        b = ti.cast(img[t, ti.min(yb + l - 1, H - 1), x, c], ti.f64)
-                        s1 = s1 + (a - b)
-                        s2 = s2 + (a * a - b * b)
-                        v1[l] = s1
-                        v2[l] = s2
-                    c1[wkr, x] = v1
-                    c2[wkr, x] = v2
-                a1 = ti.Vector.zero(ti.f64, _LV)
-                a2 = ti.Vector.zero(ti.f64, _LV)
-                for x in range(w):
-                    a1 = a1 + c1[wkr, x]
-                    a2 = a2 + c2[wkr, x]
-                for x in range(ow):
-                    if x > 0:
-                        a1 = a1 + (c1[wkr, x + w - 1] - c1[wkr, x - 1])
-                        a2 = a2 + (c2[wkr, x + w - 1] - c2[wkr, x - 1])
-                    var = a2 - a1 * a1 / n
-                    ok = (var > rtol * a2) & (var > 0.0)
-                    vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
-                    inv[p, yb // _LV, x] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
-                yb += _LV
-            it += workers
 
 
 @functools.lru_cache(maxsize=None)
