@@ -130,6 +130,12 @@ def stages_func(n, lanes, inverse, start, vector=False):
         return [apcr + bpdr, amcr - jr, apcr - bpdr, amcr + jr], [apci + bpdi, amci - ji, apci - bpdi, amci + ji]
 
     @ti.func
+    def twiddled(S: ti.template(), i, xr, xi, wr, wi):
+        """``S[i] + j S[i + half_len] = (xr + j xi) (wr + j wi)``: one butterfly output times its twiddle."""
+        S[i] = wr * xr - wi * xi
+        S[i + half_len] = wr * xi + wi * xr
+
+    @ti.func
     def run(S: ti.template(), wkr, twr: ti.template(), twi: ti.template()):
         b0 = wkr * (2 * blk)
         for si in ti.static(range(len(stages))):
@@ -146,7 +152,7 @@ def stages_func(n, lanes, inverse, start, vector=False):
                     for ql in range(sl):
                         xr = [S[b0 + ia + m * n8 * sl + ql] for m in ti.static(range(8))]
                         xi = [S[b0 + half_len + ia + m * n8 * sl + ql] for m in ti.static(range(8))]
-                        # two length-4 transforms (even and odd inputs), as in the radix-4 stage
+                        # two length-4 transforms (even and odd inputs)
                         er, ei = dft4(xr[0], xi[0], xr[2], xi[2], xr[4], xi[4], xr[6], xi[6])
                         orr, oi = dft4(xr[1], xi[1], xr[3], xi[3], xr[5], xi[5], xr[7], xi[7])
                         # W8^k O_k: W8 = (1 - i sign) / sqrt 2, W8^2 = -i sign, W8^3 = (-1 - i sign) / sqrt 2
@@ -165,53 +171,21 @@ def stages_func(n, lanes, inverse, start, vector=False):
                                 S[b0 + io + ql] = yr
                                 S[b0 + half_len + io + ql] = yi
                             else:
-                                wr = twr[k * p * step]
-                                wi = twi[k * p * step] * sign
-                                S[b0 + io + k * sl + ql] = wr * yr - wi * yi
-                                S[b0 + half_len + io + k * sl + ql] = wr * yi + wi * yr
+                                twiddled(S, b0 + io + k * sl + ql, yr, yi, twr[k * p * step], twi[k * p * step] * sign)
             elif ti.static(r == 4):
                 n1 = ti.static(span // 4)
                 for p in range(n1):
-                    w1r = twr[p * step]
-                    w1i = twi[p * step] * sign
-                    w2r = twr[2 * p * step]
-                    w2i = twi[2 * p * step] * sign
-                    w3r = twr[3 * p * step]
-                    w3i = twi[3 * p * step] * sign
+                    w = [(twr[k * p * step], twi[k * p * step] * sign) for k in ti.static(range(1, 4))]
                     ia = src + p * sl
                     io = dst + 4 * p * sl
                     for ql in range(sl):
-                        ar = S[b0 + ia + ql]
-                        ai = S[b0 + half_len + ia + ql]
-                        br = S[b0 + ia + n1 * sl + ql]
-                        bi = S[b0 + half_len + ia + n1 * sl + ql]
-                        cr = S[b0 + ia + 2 * n1 * sl + ql]
-                        ci = S[b0 + half_len + ia + 2 * n1 * sl + ql]
-                        dr = S[b0 + ia + 3 * n1 * sl + ql]
-                        di = S[b0 + half_len + ia + 3 * n1 * sl + ql]
-                        apcr = ar + cr
-                        apci = ai + ci
-                        amcr = ar - cr
-                        amci = ai - ci
-                        bpdr = br + dr
-                        bpdi = bi + di
-                        # j (b - d), with j = +i forward and -i inverse
-                        jr = (di - bi) * sign  # not -(bi - di): unary minus on vectors crashes LLVM codegen without scalarisation
-                        ji = (br - dr) * sign
-                        S[b0 + io + ql] = apcr + bpdr
-                        S[b0 + half_len + io + ql] = apci + bpdi
-                        xr = amcr - jr
-                        xi = amci - ji
-                        S[b0 + io + sl + ql] = w1r * xr - w1i * xi
-                        S[b0 + half_len + io + sl + ql] = w1r * xi + w1i * xr
-                        xr = apcr - bpdr
-                        xi = apci - bpdi
-                        S[b0 + io + 2 * sl + ql] = w2r * xr - w2i * xi
-                        S[b0 + half_len + io + 2 * sl + ql] = w2r * xi + w2i * xr
-                        xr = amcr + jr
-                        xi = amci + ji
-                        S[b0 + io + 3 * sl + ql] = w3r * xr - w3i * xi
-                        S[b0 + half_len + io + 3 * sl + ql] = w3r * xi + w3i * xr
+                        xr = [S[b0 + ia + m * n1 * sl + ql] for m in ti.static(range(4))]
+                        xi = [S[b0 + half_len + ia + m * n1 * sl + ql] for m in ti.static(range(4))]
+                        yr, yi = dft4(xr[0], xi[0], xr[1], xi[1], xr[2], xi[2], xr[3], xi[3])
+                        S[b0 + io + ql] = yr[0]
+                        S[b0 + half_len + io + ql] = yi[0]
+                        for k in ti.static(range(1, 4)):
+                            twiddled(S, b0 + io + k * sl + ql, yr[k], yi[k], w[k - 1][0], w[k - 1][1])
             elif ti.static(r == 3):
                 n3 = ti.static(span // 3)
                 for p in range(n3):
@@ -237,14 +211,8 @@ def stages_func(n, lanes, inverse, start, vector=False):
                         tq = -_SIN60 * (br - cr) * sign
                         S[b0 + io + ql] = ar + sr
                         S[b0 + half_len + io + ql] = ai + si_
-                        xr = mr + tr
-                        xi = mi + tq
-                        S[b0 + io + sl + ql] = w1r * xr - w1i * xi
-                        S[b0 + half_len + io + sl + ql] = w1r * xi + w1i * xr
-                        xr = mr - tr
-                        xi = mi - tq
-                        S[b0 + io + 2 * sl + ql] = w2r * xr - w2i * xi
-                        S[b0 + half_len + io + 2 * sl + ql] = w2r * xi + w2i * xr
+                        twiddled(S, b0 + io + sl + ql, mr + tr, mi + tq, w1r, w1i)
+                        twiddled(S, b0 + io + 2 * sl + ql, mr - tr, mi - tq, w2r, w2i)
             else:
                 m = ti.static(span // 2)
                 for p in range(m):
@@ -259,10 +227,7 @@ def stages_func(n, lanes, inverse, start, vector=False):
                         bi = S[b0 + half_len + ia + m * sl + ql]
                         S[b0 + io + ql] = ar + br
                         S[b0 + half_len + io + ql] = ai + bi
-                        xr = ar - br
-                        xi = ai - bi
-                        S[b0 + io + sl + ql] = wr * xr - wi * xi
-                        S[b0 + half_len + io + sl + ql] = wr * xi + wi * xr
+                        twiddled(S, b0 + io + sl + ql, ar - br, ai - bi, wr, wi)
 
     return run
 

@@ -6,7 +6,7 @@ import pytest
 from vibrotrack.kernels import _fft
 
 
-@pytest.mark.parametrize("n", [1, 3, 64, 384])
+@pytest.mark.parametrize("n", [1, 3, 32, 64, 96, 384])  # 32, 96: a radix-4 stage
 def test_fft_matches_numpy(rng, n):
     x = rng.standard_normal((11, n)) + 1j * rng.standard_normal((11, n))
     got = _fft.fft(x)
