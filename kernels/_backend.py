@@ -8,12 +8,17 @@ Two facts of Taichi 1.7.4 shape this module:
 
 * a second ``ti.init`` in one process can segfault, so :func:`init` refuses to switch arch;
 * kernels must run in the thread that called ``ti.init`` (Taichi's LLVM context asserts
-  otherwise), so :func:`ensure_init` checks the calling thread and raises a readable error.
+  otherwise), so :func:`ensure_init` checks the calling thread and raises a readable error;
+* its offline cache of compiled kernels can hand back the binary of an *earlier version* of a
+  kernel whose source changed (seen here: a kernel factory's new image layout loaded the old
+  code and segfaulted), so :func:`init` keeps the cache in a directory named after a hash of
+  this package's kernel sources (:func:`kernel_cache_path`).
 """
 
 from __future__ import annotations
 
 import glob
+import hashlib
 import json
 import os
 import subprocess
@@ -145,6 +150,40 @@ def _pick_auto():
     return "cpu", f"auto: picked cpu ({why})"
 
 
+def kernel_cache_path(base=None, sources=None):
+    """Taichi's offline-cache directory for this version of the kernels.
+
+    ``base`` (default ``TI_OFFLINE_CACHE_FILE_PATH`` or ``~/.cache/taichi/ticache``) joined with
+    ``vibrotrack-<hash>``, the hash taken over ``sources`` (default: the bytes of every module of
+    :mod:`vibrotrack.kernels`), so that changed kernels never meet binaries compiled from their
+    old source. The four most recently used such directories are kept; older ones are removed.
+    """
+    if base is None:
+        base = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH") or os.path.join(
+            os.path.expanduser("~"), ".cache", "taichi", "ticache")
+    if sources is None:
+        here = os.path.dirname(os.path.abspath(__file__))
+        sources = []
+        for path in sorted(glob.glob(os.path.join(here, "*.py"))):
+            with open(path, "rb") as f:
+                sources.append(f.read())
+    digest = hashlib.sha256()
+    for src in sources:
+        digest.update(hashlib.sha256(src).digest())
+    path = os.path.join(base, "vibrotrack-" + digest.hexdigest()[:16])
+    try:
+        old = sorted(glob.glob(os.path.join(base, "vibrotrack-*")), key=os.path.getmtime, reverse=True)
+        for stale in [d for d in old if d != path][3:]:
+            import shutil
+
+            shutil.rmtree(stale, ignore_errors=True)
+        os.makedirs(path, exist_ok=True)
+        os.utime(path)
+    except OSError:
+        pass  # a read-only or missing home: Taichi reports its own cache problems
+    return path
+
+
 def init(arch=None, **ti_kwargs):
     """Choose the Taichi backend for this process.
 
@@ -156,7 +195,9 @@ def init(arch=None, **ti_kwargs):
         :func:`current_arch`). Unlike plain Taichi, an arch that does not start here is an error,
         never a silent fallback to CPU.
     **ti_kwargs
-        Passed to ``ti.init`` (for example ``debug=True`` or ``cpu_max_num_threads=2``).
+        Passed to ``ti.init`` (for example ``debug=True`` or ``cpu_max_num_threads=2``). Unless
+        ``offline_cache_file_path`` is among them, compiled kernels are cached in
+        :func:`kernel_cache_path`.
 
     Returns
     -------
@@ -194,6 +235,8 @@ def init(arch=None, **ti_kwargs):
                 "`vibrotrack info` lists the archs that initialise here")
         ti = _ti()
         kwargs = {"default_fp": ti.f32, "default_ip": ti.i32, "log_level": ti.WARN}
+        if ti_kwargs.get("offline_cache", True) and "offline_cache_file_path" not in ti_kwargs:
+            kwargs["offline_cache_file_path"] = kernel_cache_path()
         kwargs.update(ti_kwargs)
         ti.init(arch=_ti_arch(arch), **kwargs)
         got = _arch_name(ti.lang.impl.current_cfg().arch)

@@ -143,22 +143,44 @@ _LV = 8  # lanes of the CPU form of the denominators (8 columns a vector)
 _TINY = float(np.finfo(np.float32).tiny)  # keeps 1/sqrt finite in lanes that are then zeroed
 
 
+_ELEM = {"|u1": ti.u8, "<u2": ti.u16, "<f4": ti.f32}  # frame dtypes (numpy .str) of the CPU vector kernels
+
+
+_ALIGN = 64  # bytes: arrays the CPU kernels read as vectors start on this boundary
+
+
+def _aligned_zeros(shape, dtype):
+    """``np.zeros(shape, dtype)`` whose data starts on an ``_ALIGN``-byte boundary."""
+    dtype = np.dtype(dtype)
+    n = int(np.prod(shape)) * dtype.itemsize
+    raw = np.zeros(n + _ALIGN, np.uint8)
+    off = (-raw.ctypes.data) % _ALIGN
+    return raw[off:off + n].view(dtype).reshape(shape)
+
+
+def _planes_arg(elem):
+    """Frames as the CPU kernels read them: ``(P, H, Wp / 8)`` 8-column vectors (see ``_planes``)."""
+    return ti.types.ndarray(dtype=ti.types.vector(_LV, _ELEM[elem]), ndim=3)
+
+
 @functools.lru_cache(maxsize=None)
-def _inv_std_kernel_x(s, planar=False, integer=False):
+def _inv_std_kernel_x(s, integer, elem):
     """CPU denominators with lanes over 8 consecutive columns, for templates with ``w % 8 == s``.
 
     Per output row: the column sums of I and I^2 slide down one row (vector over x), an exclusive
     prefix sum along the row turns them into ``P`` (``P[x]`` = sum of the column sums left of x),
     and a window sum is ``P[x + w] - P[x]``: the second term is the aligned block, the first a
     static funnel shift by ``s`` lanes of two blocks. Eight output rows are then transposed into the
-    row-group layout ``inv[p, rg, x]`` the FFT kernels read. Float64 throughout; sums of integer
-    input are exact, as in the scalar form (float input may differ from it in the last bits: the
-    sums are grouped differently). ``planar``: the image is ``(T * C, H, W, 1)``, one plane after the
-    other (colour frames de-interleaved, so that 8 columns are one contiguous load).
+    row-group layout ``inv[p, rg, x]`` the FFT kernels read. The image is one plane after the other
+    in 8-column vectors (``_planes``: colour de-interleaved, rows padded to a multiple of 8), so a
+    block of a row is one load. Sums in float64; sums of integer input are exact, as in the scalar
+    form (float input may differ from it in the last bits: the sums are grouped differently).
     ``integer`` (uint8 input with ``h * w * 255^2 < 2^32``): the column and prefix sums are uint32,
     eight to a register, in wrapping arithmetic. The prefix sums overflow, but every window sum
     (a difference of two of them) is exact modulo 2^32 and smaller than 2^32, so it is the exact
-    integer; the variance is then formed in float64 like the scalar form, with the same values.
+    integer. The variance sum is formed as ``(n * S2 - S1^2) / n`` in float64: the difference is
+    exact for these integer sums (both products stay below 2^53), and the division is one
+    multiplication by ``1 / n``, not one per pixel.
     """
     ST = ti.u32 if integer else ti.f64  # type of the sums
     VS = ti.types.vector(_LV, ST)
@@ -184,21 +206,18 @@ def _inv_std_kernel_x(s, planar=False, integer=False):
         return ti.Vector([a[l + s] for l in ti.static(range(_LV - s))] + [b[l] for l in ti.static(range(s))], ST)
 
     @ti.func
-    def row8(img: ti.template(), t, y, xb, c, W):
-        """Columns 8 xb .. 8 xb + 7 of row y as sums' type (a plain vector load inside the frame)."""
-        v = ti.Vector.zero(ST, _LV)
-        x0 = xb * _LV
-        if x0 + _LV <= W:
-            v = ti.Vector([ti.cast(img[t, y, x0 + l, c], ST) for l in ti.static(range(_LV))])
-        else:
-            v = ti.Vector([ti.cast(img[t, y, ti.min(x0 + l, W - 1), c], ST) for l in ti.static(range(_LV))])
-        return v
+    def row8(img: ti.template(), p, y, xb):
+        """Columns 8 xb .. 8 xb + 7 of row y of plane p in the sums' type (one vector load; lane by
+        lane casts: a whole-vector integer cast does not compile under vector_codegen)."""
+        u = img[p, y, xb]
+        return ti.Vector([ti.cast(u[l], ST) for l in ti.static(range(_LV))], ST)
 
     @ti.func
     def body(img: ti.template(), inv: ti.template(), c1: ti.template(), c2: ti.template(), p1: ti.template(), p2: ti.template(), rbuf: ti.template(), T, H, W, C, h, w, nch, workers, rtol):
         oh = H - h + 1
         ow = W - w + 1
         n = ti.f64(h * w)
+        rn = 1.0 / n
         wb = (W + _LV - 1) // _LV  # column blocks
         ob_n = (ow + _LV - 1) // _LV  # output blocks
         q0 = w // _LV
@@ -209,11 +228,6 @@ def _inv_std_kernel_x(s, planar=False, integer=False):
             while it < items:
                 p = it // nch
                 ch = it % nch
-                t = p // C
-                c = p % C
-                if ti.static(planar):
-                    t = p
-                    c = 0
                 rg0 = ch * n_rg // nch
                 rg1 = (ch + 1) * n_rg // nch
                 for rg in range(rg0, rg1):
@@ -225,14 +239,14 @@ def _inv_std_kernel_x(s, planar=False, integer=False):
                                     s1 = ti.Vector.zero(ST, _LV)
                                     s2 = ti.Vector.zero(ST, _LV)
                                     for r in range(h):
-                                        v = row8(img, t, y + r, xb, c, W)
+                                        v = row8(img, p, y + r, xb)
                                         s1 = s1 + v
                                         s2 = s2 + v * v
                                     c1[wkr, xb] = s1
                                     c2[wkr, xb] = s2
                                 else:
-                                    a = row8(img, t, y + h - 1, xb, c, W)
-                                    b = row8(img, t, y - 1, xb, c, W)
+                                    a = row8(img, p, y + h - 1, xb)
+                                    b = row8(img, p, y - 1, xb)
                                     c1[wkr, xb] = c1[wkr, xb] + (a - b)
                                     c2[wkr, xb] = c2[wkr, xb] + (a * a - b * b)
                             carry1 = ti.cast(0, ST)
@@ -256,8 +270,9 @@ def _inv_std_kernel_x(s, planar=False, integer=False):
                                 w2 = funnel(p2[wkr, q], p2[wkr, q + 1]) - p2[wkr, ob]
                                 a1 = ti.Vector([ti.cast(w1[l], ti.f64) for l in ti.static(range(_LV))])
                                 a2 = ti.Vector([ti.cast(w2[l], ti.f64) for l in ti.static(range(_LV))])
-                                var = a2 - a1 * a1 / n
-                                ok = (var > rtol * a2) & (var > 0.0)
+                                nvar = n * a2 - a1 * a1  # n times the variance sum
+                                ok = (nvar > rtol * n * a2) & (nvar > 0.0)
+                                var = nvar * rn
                                 vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
                                 rbuf[wkr, i * ob_n + ob] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
                     # transpose the group's 8 rows (lanes over x) into lanes over rows
@@ -271,7 +286,7 @@ def _inv_std_kernel_x(s, planar=False, integer=False):
 
 
     @ti.kernel
-    def k(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=V32, ndim=3),
+    def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
           c1: ti.types.ndarray(dtype=VS, ndim=2), c2: ti.types.ndarray(dtype=VS, ndim=2),
           p1: ti.types.ndarray(dtype=VS, ndim=2), p2: ti.types.ndarray(dtype=VS, ndim=2),
           rbuf: ti.types.ndarray(dtype=V32, ndim=2),
@@ -545,10 +560,23 @@ def _vec_arr(ndim):
 
 
 @functools.lru_cache(maxsize=None)
-def _rows_fwd_kernel_v(N1, L, planar=False):
+def _rows_fwd_kernel_v(N1, L, elem):
+    """CPU form of :func:`_rows_fwd_kernel`: the image is read as planes of 8-column vectors
+    (``_planes``), a block of 8 rows x 8 columns at a time, transposed in registers into the 8
+    column vectors (lanes over rows) the transform takes. Columns past ``Wa`` (``Wb``) are zeroed
+    after the blocks: the blocks may reach into them, and a template's padding must be 0."""
     assert L == VL
-    run = _fft.stages_func(N1, L, False, 0, vector=True)
-    fin = _fft.end_half(N1, 0) * 2 * N1
+    run = _fft.inplace_func(N1, False)
+
+    @ti.func
+    def load_half(img: ti.template(), S: ti.template(), at, p, y0, H, b0, nb, m):
+        ys = [ti.min(y0 + l, H - 1) for l in ti.static(range(L))]
+        for b in range(nb):
+            blk = [img[p, ys[l], b0 + b] for l in ti.static(range(L))]
+            # each row to float32 first (one vector conversion), then the transpose
+            rows = [ti.Vector([ti.cast(blk[l][j], ti.f32) for j in ti.static(range(L))]) - m for l in ti.static(range(L))]
+            for j in ti.static(range(L)):
+                S[at + b * L + j] = ti.Vector([rows[l][j] for l in ti.static(range(L))])
 
     @ti.func
     def body(img: ti.template(), mu: ti.template(), Zre: ti.template(), Zim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), T, H, C, Wa, xb, Wb, workers):
@@ -557,37 +585,26 @@ def _rows_fwd_kernel_v(N1, L, planar=False):
         for wkr in range(workers):
             it = wkr
             while it < items:
-                p = it // G
+                p = it // G  # plane
                 rg = it % G
                 y0 = rg * L
-                sb = wkr * 4 * N1
-                t = p // C
-                c = p % C
-                m = mu[c]
-                if ti.static(planar):  # image (T * C, H, W, 1)
-                    t = p
-                    c = 0
-                for x in range(Wb):
-                    S[sb + x] = ti.Vector([ti.cast(img[t, ti.min(y0 + l, H - 1), x, c], ti.f32) - m
-                                           for l in ti.static(range(L))])
-                    S[sb + N1 + x] = ti.Vector([ti.cast(img[t, ti.min(y0 + l, H - 1), xb + x, c], ti.f32) - m
-                                                for l in ti.static(range(L))])
-                for x in range(Wb, Wa):
-                    S[sb + x] = ti.Vector([ti.cast(img[t, ti.min(y0 + l, H - 1), x, c], ti.f32) - m
-                                           for l in ti.static(range(L))])
-                    S[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
+                sb = wkr * 2 * N1
+                m = mu[p % C]
+                load_half(img, S, sb, p, y0, H, 0, (Wa + L - 1) // L, m)
+                load_half(img, S, sb + N1, p, y0, H, xb // L, (Wb + L - 1) // L, m)
                 for x in range(Wa, N1):
                     S[sb + x] = ti.Vector.zero(ti.f32, L)
+                for x in range(Wb, N1):
                     S[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
-                run(S, wkr, twr, twi)
-                for x in range(N1):
-                    Zre[p, rg, x] = S[sb + fin + x]
-                    Zim[p, rg, x] = S[sb + N1 + fin + x]
+                run(S, sb, twr, twi)
+                for x in range(N1):  # the spectrum in _fft.inplace_order: the template's is too
+                    Zre[p, rg, x] = S[sb + x]
+                    Zim[p, rg, x] = S[sb + N1 + x]
                 it += workers
 
 
     @ti.kernel
-    def k(img: ti.types.ndarray(ndim=4), mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1),
+    def k(img: _planes_arg(elem), mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1),
           twr: arr1f, twi: arr1f, T: ti.i32, H: ti.i32, C: ti.i32, Wa: ti.i32, xb: ti.i32, Wb: ti.i32,
           workers: ti.i32):
         body(img, mu, Zre, Zim, S, twr, twi, T, H, C, Wa, xb, Wb, workers)
@@ -599,12 +616,8 @@ def _rows_fwd_kernel_v(N1, L, planar=False):
 @functools.lru_cache(maxsize=None)
 def _cols_kernel_v(N0, N1, template_mode, L):
     assert L == VL
-    fwd = _fft.stages_func(N0, L, False, 0, vector=True)
-    mid = _fft.end_half(N0, 0)
-    inv = _fft.stages_func(N0, L, True, mid, vector=True)
-    fin = _fft.end_half(N0, mid)
-    mid_off = mid * 2 * N0
-    fin_off = fin * 2 * N0
+    fwd = _fft.inplace_func(N0, False)
+    inv = _fft.inplace_func(N0, True)
 
     @ti.func
     def load_block(Z: ti.template(), p, rg, k0):
@@ -621,7 +634,7 @@ def _cols_kernel_v(N0, N1, template_mode, L):
             while it < items:
                 p = it // G
                 k0 = (it % G) * L
-                sb = wkr * 4 * N0
+                sb = wkr * 2 * N0
                 c = p % C
                 for rg in range((Hsrc + L - 1) // L):
                     re = load_block(Zre, p, rg, k0)
@@ -634,28 +647,27 @@ def _cols_kernel_v(N0, N1, template_mode, L):
                 for r in range(Hsrc, N0):
                     S[sb + r] = ti.Vector.zero(ti.f32, L)
                     S[sb + N0 + r] = ti.Vector.zero(ti.f32, L)
-                fwd(S, wkr, twr, twi)
+                fwd(S, sb, twr, twi)
                 if ti.static(template_mode):
                     for r in range(N0):
-                        a = S[sb + mid_off + r] * scale
-                        b = S[sb + N0 + mid_off + r] * scale
-                        for l in ti.static(range(L)):
-                            Tre[c, r, k0 + l] = a[l]
-                            Tim[c, r, k0 + l] = b[l]
+                        a = S[sb + r] * scale
+                        b = S[sb + N0 + r] * scale
+                        Tre[c, k0 // L, r] = a
+                        Tim[c, k0 // L, r] = b
                 else:
                     for r in range(N0):
-                        a = S[sb + mid_off + r]
-                        b = S[sb + N0 + mid_off + r]
-                        u = ti.Vector([Tre[c, r, k0 + l] for l in ti.static(range(L))])
-                        v = ti.Vector([Tim[c, r, k0 + l] for l in ti.static(range(L))])
+                        a = S[sb + r]
+                        b = S[sb + N0 + r]
+                        u = Tre[c, k0 // L, r]
+                        v = Tim[c, k0 // L, r]
                         # (a + ib) * (u - iv)
-                        S[sb + mid_off + r] = a * u + b * v
-                        S[sb + N0 + mid_off + r] = b * u - a * v
-                    inv(S, wkr, twr, twi)
+                        S[sb + r] = a * u + b * v
+                        S[sb + N0 + r] = b * u - a * v
+                    inv(S, sb, twr, twi)
                     for rg in range((oh + L - 1) // L):
                         # rows past N0 (tiny transforms only) are left as they are; rows_inv never reads them
-                        rows_re = [S[sb + fin_off + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
-                        rows_im = [S[sb + N0 + fin_off + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
+                        rows_re = [S[sb + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
+                        rows_im = [S[sb + N0 + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
                         for j in ti.static(range(L)):
                             Zre[p, rg, k0 + j] = ti.Vector([rows_re[i][j] for i in ti.static(range(L))])
                             Zim[p, rg, k0 + j] = ti.Vector([rows_im[i][j] for i in ti.static(range(L))])
@@ -663,7 +675,7 @@ def _cols_kernel_v(N0, N1, template_mode, L):
 
 
     @ti.kernel
-    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), Tre: arr3f, Tim: arr3f, S: _vec_arr(1),
+    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), Tre: _vec_arr(3), Tim: _vec_arr(3), S: _vec_arr(1),
           twr: arr1f, twi: arr1f, P: ti.i32, C: ti.i32, Hsrc: ti.i32, oh: ti.i32, scale: ti.f32,
           workers: ti.i32):
         body(Zre, Zim, Tre, Tim, S, twr, twi, P, C, Hsrc, oh, scale, workers)
@@ -682,8 +694,7 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
     as running that kernel on the surface afterwards (scores are finite, so every row's range has a
     maximum above the start value)."""
     assert L == VL
-    run = _fft.stages_func(N1, L, True, 0, vector=True)
-    fin = _fft.end_half(N1, 0) * 2 * N1
+    run = _fft.inplace_func(N1, True)
 
     @ti.func
     def body(Zre: ti.template(), Zim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), T, oh, ow, owa, workers, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1):
@@ -698,12 +709,12 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
                 y0 = rg * L
                 for c in ti.static(range(C)):
                     slot = wkr * C + c
-                    sb = slot * 4 * N1
+                    sb = slot * 2 * N1
                     p = t * C + c
                     for x in range(N1):
                         S[sb + x] = Zre[p, rg, x]
                         S[sb + N1 + x] = Zim[p, rg, x]
-                    run(S, slot, twr, twi)
+                    run(S, sb, twr, twi)
                 vs = ti.Vector.zero(ti.f64, L)
                 vq = ti.Vector.zero(ti.f64, L)
                 vbest = ti.Vector.zero(ti.f32, L) - 3.0e38
@@ -711,12 +722,12 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
                 for x in range(ow):
                     acc = ti.Vector.zero(ti.f32, L)
                     for c in ti.static(range(C)):
-                        sb = (wkr * C + c) * 4 * N1
+                        sb = (wkr * C + c) * 2 * N1
                         num = ti.Vector.zero(ti.f32, L)
                         if x < owa:
-                            num = S[sb + fin + x]
+                            num = S[sb + x]
                         else:
-                            num = S[sb + N1 + fin + (x - owa)]
+                            num = S[sb + N1 + (x - owa)]
                         s = ti.math.clamp(num * inv[t * C + c, rg, x] * rinv[c], -1.0, 1.0) * inv_c
                         if ti.static(c == 0):
                             acc = s
@@ -765,11 +776,11 @@ _PIPELINE_MIN_PIXELS = 256 * 256
 
 
 @functools.lru_cache(maxsize=None)
-def _fft_pipeline_kernel_v(N0, N1, C, s, planar, integer, with_stats):
+def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats):
     """The four CPU FFT-path kernels (denominators, rows forward, columns, rows inverse) as one
     launch: each launch that takes an array costs ~100 us here, whatever else it does."""
-    inv_std = _inv_std_kernel_x(s, planar, integer).body
-    rows_fwd = _rows_fwd_kernel_v(N1, VL, planar).body
+    inv_std = _inv_std_kernel_x(s, integer, elem).body
+    rows_fwd = _rows_fwd_kernel_v(N1, VL, elem).body
     cols = _cols_kernel_v(N0, N1, False, VL).body
     rows_inv = _rows_inv_kernel_v(N1, VL, C, with_stats).body
     VS = ti.types.vector(_LV, ti.u32 if integer else ti.f64)
@@ -777,10 +788,10 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, planar, integer, with_stats):
     sums = ti.types.ndarray(dtype=VS, ndim=2)
 
     @ti.kernel
-    def k(img: ti.types.ndarray(ndim=4), inv: ti.types.ndarray(dtype=V32, ndim=3),
+    def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
           c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
           mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S1: _vec_arr(1), S2: _vec_arr(1), S3: _vec_arr(1),
-          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: arr3f, Tim: arr3f, rinv: arr1f, out: arr3f,
+          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f, out: arr3f,
           rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
           T: ti.i32, H: ti.i32, W: ti.i32, h: ti.i32, w: ti.i32, nch: ti.i32, wk0: ti.i32, rtol: ti.f64,
           Wa: ti.i32, xb: ti.i32, Wb: ti.i32, wk1: ti.i32, oh: ti.i32, wk2: ti.i32, ow: ti.i32, owa: ti.i32,
@@ -921,13 +932,23 @@ def _combine_stats(rmax, rarg, rsum, rsq, sh, sw, y0, y1, batched):
 
 # --------------------------------------------------------------------------- planning
 def _fft_geometry(H, W, h, w):
+    """Transform sizes and the split of each plane into a left half (output columns [0, owa),
+    image columns [0, Wa)) and a right half (outputs [owa, ow), image columns [owa, owa + Wb)).
+    ``owa`` is a multiple of 8 (the CPU kernels load the right half as whole 8-column blocks),
+    the one nearest ``ow / 2`` that needs the shorter transform."""
     oh, ow = H - h + 1, W - w + 1
-    owa = (ow + 1) // 2
-    owb = ow - owa
-    Wa = owa + w - 1
-    Wb = owb + w - 1 if owb > 0 else 0
+
+    def halves(owa):
+        owb = ow - owa
+        return owa + w - 1, (owb + w - 1 if owb > 0 else 0)
+
+    owa = ow
+    if ow > 8:
+        owa = min((8 * (ow // 16), 8 * -(-ow // 16)), key=lambda a: (max(halves(a)), -a))
+        owa = max(owa, 8)
+    Wa, Wb = halves(owa)
     N0 = _fft.next_fft_size(H)
-    N1 = _fft.next_fft_size(max(Wa, 8), 8)  # column groups of 8 lanes on CPU
+    N1 = _fft.next_fft_size(max(Wa, Wb, 8), 8)  # column groups of 8 lanes on CPU
     return dict(oh=oh, ow=ow, owa=owa, Wa=Wa, xb=owa, Wb=Wb, N0=N0, N1=N1)
 
 
@@ -1041,12 +1062,12 @@ class TemplateMatcher:
         while len(_WORKSPACES) > 4:
             _WORKSPACES.pop(next(iter(_WORKSPACES)))
 
-    def _scratch(self, name, workers, n):  # see _fft.scratch / _fft.vector_scratch
+    def _scratch(self, name, workers, n):  # see _fft.scratch / _fft.inplace_scratch
         if self._vec:
             key = (name, workers, n, "vec")
             b = self._bufs.get(key)
             if b is None:
-                b = self._bufs[key] = _fft.vector_scratch(workers, n, self._L)
+                b = self._bufs[key] = _fft.inplace_scratch(workers, n, self._L)
             return b
         return self._buf(name, ti.f32, (workers * 4 * n * self._L,))
 
@@ -1062,11 +1083,12 @@ class TemplateMatcher:
             self._bufs[key] = (ti.Vector.ndarray(VL, ti.f32, shape=shape), ti.Vector.ndarray(VL, ti.f32, shape=shape))
         return self._bufs[key]
 
-    def _fft_kernels(self, template_mode=False, planar=False, stats=False):
-        """(rows forward, columns, rows inverse) kernels and the context to launch them in."""
+    def _fft_kernels(self, template_mode=False, elem=None, stats=False):
+        """(rows forward, columns, rows inverse) kernels and the context to launch them in (``elem``:
+        the CPU kernels' frame dtype)."""
         g, L = self._g, self._L
         if self._vec:
-            return (_rows_fwd_kernel_v(g["N1"], L, planar), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
+            return (_rows_fwd_kernel_v(g["N1"], L, elem), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
                     _rows_inv_kernel_v(g["N1"], L, self._C, stats), _fft.vector_codegen())
         return (_rows_fwd_kernel(g["N1"], L), _cols_kernel(g["N0"], g["N1"], template_mode, L),
                 _rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
@@ -1077,20 +1099,52 @@ class TemplateMatcher:
         C, h, w, N0, N1 = self._C, self._h, self._w, g["N0"], g["N1"]
         self._tw0 = _fft.twiddles(N0)
         self._tw1 = _fft.twiddles(N1)
-        self._Tre = self._buf("Tre", ti.f32, (C, N0, N1))
-        self._Tim = self._buf("Tim", ti.f32, (C, N0, N1))
+        if self._vec:  # the template's spectrum as 8-column vectors, column group after column group
+            self._Tre = ti.Vector.ndarray(VL, ti.f32, shape=(C, N1 // VL, N0))
+            self._Tim = ti.Vector.ndarray(VL, ti.f32, shape=(C, N1 // VL, N0))
+        else:
+            self._Tre = self._buf("Tre", ti.f32, (C, N0, N1))
+            self._Tim = self._buf("Tim", ti.f32, (C, N0, N1))
         Zre, Zim = self._spectrum_bufs(C)
         timg = np.ascontiguousarray(self.template.reshape(1, h, w, C), dtype=np.float32)  # one kernel for all dtypes
+        if self._vec:
+            timg = self._planes(timg, keep=False)
         L = self._L
         G1 = (h + L - 1) // L
         wk = _workers(C * G1)
         S = self._scratch("t1", wk, N1)
         wk2 = _workers(C * (N1 // L))
         S2 = self._scratch("t2", wk2, N0)
-        rows_fwd, cols, _, ctx = self._fft_kernels(template_mode=True)
+        rows_fwd, cols, _, ctx = self._fft_kernels(template_mode=True, elem="<f4")
         with ctx:
             rows_fwd(timg, self._mu, Zre, Zim, S, *self._tw1, 1, h, C, w, 0, 0, wk)
             cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, C, C, h, 0, 1.0 / (N0 * N1), wk2)
+
+    def _planes(self, frames, keep=True):
+        """Frames ``(T, H, W, C)`` as the CPU kernels read them: ``(T * C, H, Wp / 8, 8)``, plane
+        after plane, each row padded with zeros to ``Wp``, a multiple of 8, so that 8 columns are
+        one vector load. Gray frames of such a width whose data is aligned to 64 bytes are a view
+        (the vector loads may be aligned ones, which fault on a misaligned address); others are
+        copied (colour de-interleaved by ``cv2.split``: 0.09 ms a 640x480 frame here, NumPy's
+        strided copy 0.38) into a kept buffer (``keep``) whose padding stays 0."""
+        T, H, W, C = frames.shape
+        Wp = -(-W // _LV) * _LV
+        if C == 1 and Wp == W and frames.ctypes.data % _ALIGN == 0:
+            return frames.reshape(T, H, Wp // _LV, _LV)
+        key = ("planes", T, H, W, C, frames.dtype.str)
+        buf = self._bufs.get(key) if keep else None
+        if buf is None:
+            buf = _aligned_zeros((T * C, H, Wp), frames.dtype)
+            if keep:
+                self._bufs[key] = buf
+        if C == 1:
+            buf[:, :, :W] = frames[..., 0]
+        elif Wp == W:
+            for t in range(T):
+                cv2.split(frames[t], [buf[t * C + c] for c in range(C)])
+        else:
+            buf[:, :, :W] = frames.transpose(0, 3, 1, 2).reshape(T * C, H, W)
+        return buf.reshape(T * C, H, Wp // _LV, _LV)
 
     # ---------------------------------------------------------------- matching
     def _check(self, image):
@@ -1136,7 +1190,10 @@ class TemplateMatcher:
                 out[t0:t1] = res
         return out if batched else out[0]
 
-    def _inv_std(self, frames, Tn, planar=None, launch=True):
+    def _inv_std(self, frames, Tn, planes=None, launch=True):
+        """Denominators ``1 / sqrt(window variance sum)`` of ``Tn`` frames ``(Tn, H, W, C)``; on CPU
+        with the FFT path from ``planes`` (``_planes``) in the row-group layout, and with
+        ``launch=False`` only its buffers and variant are returned (for the single-launch kernel)."""
         H, W, C, h, w = self._H, self._W, self._C, self._h, self._w
         oh, ow = self.surface_shape
         P = Tn * C
@@ -1156,7 +1213,10 @@ class TemplateMatcher:
             _col_sums_kernel(frames, c1, c2, Tn, H, W, C, h, rows)
             _row_sums_kernel(c1, c2, inv, P, oh, ow, w, cols, float(h * w), ZERO_VARIANCE_RTOL)
             return inv
-        nch = max(1, min(oh, -(-8 // P)))  # a few chunks per plane: the column sums restart per chunk
+        # chunks per plane, so that every CPU thread has one (no more: the column sums restart
+        # per chunk, h rows of extra reads each)
+        threads = ti.lang.impl.current_cfg().cpu_max_num_threads
+        nch = max(1, min(oh, -(-threads // P)))
         wk = _workers(P * nch)
         if vec:
             wb = -(-W // _LV)
@@ -1169,12 +1229,12 @@ class TemplateMatcher:
                                    mk(_LV, st, shape=(wk, wb + 2)), mk(_LV, st, shape=(wk, wb + 2)),
                                    mk(_LV, ti.f32, shape=(wk, _LV * -(-ow // _LV))))
             c1, c2, p1, p2, rbuf = self._bufs[key]
+            variant = (w % _LV, integer, frames.dtype.str)
             if not launch:  # the arguments of the single-launch pipeline
-                nch_wk = (nch, wk)
-                return inv, (c1, c2, p1, p2, rbuf), nch_wk, (w % _LV, planar is not None, integer)
+                return inv, (c1, c2, p1, p2, rbuf), (nch, wk), variant
             with _fft.vector_codegen():
-                _inv_std_kernel_x(w % _LV, planar is not None, integer)(frames if planar is None else planar, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
-                                           ZERO_VARIANCE_RTOL)
+                _inv_std_kernel_x(*variant)(planes, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
+                                            ZERO_VARIANCE_RTOL)
             return inv
         c1 = self._buf("c1", ti.f64, (wk, W))
         c2 = self._buf("c2", ti.f64, (wk, W))
@@ -1185,21 +1245,13 @@ class TemplateMatcher:
         Tn = frames.shape[0]
         C, h, w, H = self._C, self._h, self._w, self._H
         oh, ow = self.surface_shape
-        planar = None
-        if self._vec and C > 1 and self.method == "fft":
-            # de-interleave the colour planes once: then every kernel reads 8 columns as one load
-            # (cv2.split into a kept buffer: 0.09 ms a 640x480 frame here, NumPy's moveaxis copy 0.38)
-            key = ("planar", Tn, frames.dtype.str)
-            buf = self._bufs.get(key)
-            if buf is None:
-                buf = self._bufs[key] = np.empty((Tn, C, H, self._W), frames.dtype)
-            for t in range(Tn):
-                cv2.split(frames[t], [buf[t, c] for c in range(C)])
-            planar = buf.reshape(Tn * C, H, self._W, 1)
-        if self._vec and self.method == "fft" and H * self._W >= _PIPELINE_MIN_PIXELS:
-            self._run_pipeline(frames if planar is None else planar, Tn, out, planar is not None, partials)
-            return
-        inv = self._inv_std(frames, Tn, planar)
+        planes = None
+        if self._vec and self.method == "fft":
+            planes = self._planes(frames)
+            if H * self._W >= _PIPELINE_MIN_PIXELS:
+                self._run_pipeline(frames, planes, Tn, out, partials)
+                return
+        inv = self._inv_std(frames, Tn, planes)
         if self.method == "direct":
             _direct_kernel(frames, self._tz, self._mu, inv, self._rinv, out, Tn, C, h, w, oh, ow)
             return
@@ -1213,9 +1265,9 @@ class TemplateMatcher:
         S2 = self._scratch("s2", wk2, N0)
         wk3 = _workers(Tn * ((oh + L - 1) // L))
         S3 = self._scratch("s3", wk3 * (C if self._vec else 1), N1)
-        rows_fwd, cols, rows_inv, ctx = self._fft_kernels(planar=planar is not None, stats=partials is not None)
+        rows_fwd, cols, rows_inv, ctx = self._fft_kernels(elem=frames.dtype.str, stats=partials is not None)
         with ctx:
-            rows_fwd(frames if planar is None else planar, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
+            rows_fwd(frames if planes is None else planes, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
             cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
             if self._vec:
                 if partials is None:
@@ -1229,14 +1281,15 @@ class TemplateMatcher:
             else:
                 rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
 
-    def _run_pipeline(self, img, Tn, out, planar, partials):
+    def _run_pipeline(self, frames, img, Tn, out, partials):
         """CPU FFT path: denominators, the three transform passes and (optionally) the per-row
-        statistics in one kernel launch (see :func:`_fft_pipeline_kernel_v`)."""
+        statistics in one kernel launch (see :func:`_fft_pipeline_kernel_v`); ``img``: the frames
+        as ``_planes``."""
         C, H, W, h, w = self._C, self._H, self._W, self._h, self._w
         oh, ow = self.surface_shape
         g = self._g
         N0, N1, P, L = g["N0"], g["N1"], Tn * C, self._L
-        inv, sums, (nch, wk0), variant = self._inv_std(img, Tn, img if planar else None, launch=False)
+        inv, sums, (nch, wk0), variant = self._inv_std(frames, Tn, img, launch=False)
         Zre, Zim = self._spectrum_bufs(P)
         wk1 = _workers(P * ((H + L - 1) // L))
         wk2 = _workers(P * (N1 // L))

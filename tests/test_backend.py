@@ -63,3 +63,20 @@ def test_cli_version_and_info():
                          capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
     assert '"taichi": "1.7.4"' in out.stdout
+
+
+def test_kernel_cache_is_keyed_by_kernel_sources(tmp_path, taichi_arch):
+    """Taichi's offline cache can return a changed kernel's old binary: each version of the kernel
+    sources gets its own cache directory, and the one in use is that of the installed sources."""
+    import taichi as ti
+
+    from vibrotrack.kernels import _backend
+
+    a = _backend.kernel_cache_path(str(tmp_path), [b"kernel v1"])
+    assert a == _backend.kernel_cache_path(str(tmp_path), [b"kernel v1"]) and os.path.isdir(a)
+    assert _backend.kernel_cache_path(str(tmp_path), [b"kernel v2"]) != a
+    for v in range(3, 9):  # only the four most recently used are kept
+        _backend.kernel_cache_path(str(tmp_path), [b"kernel v%d" % v])
+    assert len(list(tmp_path.glob("vibrotrack-*"))) == 4
+    in_use = os.path.normpath(ti.lang.impl.current_cfg().offline_cache_file_path)
+    assert os.path.basename(in_use) == os.path.basename(_backend.kernel_cache_path())

@@ -47,3 +47,20 @@ def test_fft_plan_and_errors():
         _fft.fft(np.zeros((3, 0)))
     with pytest.raises(ValueError, match="finite"):
         _fft.fft(np.array([1.0, np.nan]))
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 8, 12, 16, 24, 32, 48, 96, 384, 512])
+def test_inplace_vector_fft(rng, n, taichi_arch):
+    """The CPU kernels' in-place transform of 8 sequences: the forward spectrum in digit-reversed
+    order (inplace_order), and the inverse undoes it (unnormalised)."""
+    if taichi_arch != "cpu":
+        pytest.skip("the vector forms run on the CPU backend only")
+    x = rng.standard_normal((n, 8)) + 1j * rng.standard_normal((n, 8))
+    got = _fft.inplace_transform(x)
+    want = np.fft.fft(x, axis=0)
+    pos = _fft.inplace_order(n)
+    assert sorted(pos) == list(range(n))
+    tol = 1e-6 * np.sqrt(n) * np.abs(x).max() * max(np.log2(n), 1)
+    assert np.abs(got[pos] - want).max() <= tol
+    back = _fft.inplace_transform(got, inverse=True) / n
+    assert np.abs(back - x).max() <= 1e-6 * max(np.log2(n), 1) * np.abs(x).max()
