@@ -70,6 +70,9 @@ def _lanes():
     return 8 if current_arch() == "cpu" else 1
 _METHODS = ("auto", "direct", "fft")
 _MAX_PLANE_ELEMS = 1 << 23  # complex elements per launch group (bounds work-buffer memory)
+# On CPU (FFT path) a launch group is kept near the caches instead: a batch of 8 RGB 640x480 frames
+# (24 planes of 512 x 384) ran at 7.8 ms a frame in one launch, 6.1 in launches of one frame
+_CPU_PLANE_ELEMS = 4 * 512 * 384
 
 arr1f = ti.types.ndarray(dtype=ti.f32, ndim=1)
 arr2f = ti.types.ndarray(dtype=ti.f32, ndim=2)
@@ -560,13 +563,16 @@ def _vec_arr(ndim):
 
 
 @functools.lru_cache(maxsize=None)
-def _rows_fwd_kernel_v(N1, L, elem):
+def _rows_fwd_kernel_v(N0, N1, L, elem):
     """CPU form of :func:`_rows_fwd_kernel`: the image is read as planes of 8-column vectors
     (``_planes``), a block of 8 rows x 8 columns at a time, transposed in registers into the 8
-    column vectors (lanes over rows) the transform takes. Columns past ``Wa`` (``Wb``) are zeroed
-    after the blocks: the blocks may reach into them, and a template's padding must be 0."""
+    column vectors (lanes over rows) the transform takes, straight into the row group's place in
+    the spectrum ``Z`` (:meth:`TemplateMatcher._spectrum_bufs`), where it is transformed in place.
+    Columns past ``Wa`` (``Wb``) are zeroed after the blocks: the blocks may reach into them, and
+    a template's padding must be 0."""
     assert L == VL
     run = _fft.inplace_func(N1, False)
+    G0 = -(-N0 // L)  # row groups of a plane in Z
 
     @ti.func
     def load_half(img: ti.template(), S: ti.template(), at, p, y0, H, b0, nb, m):
@@ -579,7 +585,7 @@ def _rows_fwd_kernel_v(N1, L, elem):
                 S[at + b * L + j] = ti.Vector([rows[l][j] for l in ti.static(range(L))])
 
     @ti.func
-    def body(img: ti.template(), mu: ti.template(), Zre: ti.template(), Zim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), T, H, C, Wa, xb, Wb, workers):
+    def body(img: ti.template(), mu: ti.template(), Z: ti.template(), twr: ti.template(), twi: ti.template(), T, H, C, Wa, xb, Wb, workers):
         G = (H + L - 1) // L
         items = T * C * G
         for wkr in range(workers):
@@ -588,26 +594,23 @@ def _rows_fwd_kernel_v(N1, L, elem):
                 p = it // G  # plane
                 rg = it % G
                 y0 = rg * L
-                sb = wkr * 2 * N1
+                sb = (p * G0 + rg) * 2 * N1
                 m = mu[p % C]
-                load_half(img, S, sb, p, y0, H, 0, (Wa + L - 1) // L, m)
-                load_half(img, S, sb + N1, p, y0, H, xb // L, (Wb + L - 1) // L, m)
+                load_half(img, Z, sb, p, y0, H, 0, (Wa + L - 1) // L, m)
+                load_half(img, Z, sb + N1, p, y0, H, xb // L, (Wb + L - 1) // L, m)
                 for x in range(Wa, N1):
-                    S[sb + x] = ti.Vector.zero(ti.f32, L)
+                    Z[sb + x] = ti.Vector.zero(ti.f32, L)
                 for x in range(Wb, N1):
-                    S[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
-                run(S, sb, twr, twi)
-                for x in range(N1):  # the spectrum in _fft.inplace_order: the template's is too
-                    Zre[p, rg, x] = S[sb + x]
-                    Zim[p, rg, x] = S[sb + N1 + x]
+                    Z[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
+                run(Z, sb, twr, twi)  # the spectrum in _fft.inplace_order: the template's is too
                 it += workers
 
 
     @ti.kernel
-    def k(img: _planes_arg(elem), mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1),
+    def k(img: _planes_arg(elem), mu: arr1f, Z: _vec_arr(1),
           twr: arr1f, twi: arr1f, T: ti.i32, H: ti.i32, C: ti.i32, Wa: ti.i32, xb: ti.i32, Wb: ti.i32,
           workers: ti.i32):
-        body(img, mu, Zre, Zim, S, twr, twi, T, H, C, Wa, xb, Wb, workers)
+        body(img, mu, Z, twr, twi, T, H, C, Wa, xb, Wb, workers)
 
     k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
@@ -618,15 +621,16 @@ def _cols_kernel_v(N0, N1, template_mode, L):
     assert L == VL
     fwd = _fft.inplace_func(N0, False)
     inv = _fft.inplace_func(N0, True)
+    G0 = -(-N0 // L)  # row groups of a plane in Z
 
     @ti.func
-    def load_block(Z: ti.template(), p, rg, k0):
-        """The L x L block rows rg*L.., columns k0.. as L vectors over columns (a transpose)."""
-        cols = [Z[p, rg, k0 + j] for j in ti.static(range(L))]
+    def load_block(Z: ti.template(), at):
+        """The L x L block at Z[at ..] (8 columns of a row group) as L vectors over columns (a transpose)."""
+        cols = [Z[at + j] for j in ti.static(range(L))]
         return [ti.Vector([cols[j][i] for j in ti.static(range(L))]) for i in ti.static(range(L))]
 
     @ti.func
-    def body(Zre: ti.template(), Zim: ti.template(), Tre: ti.template(), Tim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), P, C, Hsrc, oh, scale, workers):
+    def body(Z: ti.template(), Tre: ti.template(), Tim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), P, C, Hsrc, oh, scale, workers):
         G = N1 // L
         items = P * G
         for wkr in range(workers):
@@ -637,8 +641,9 @@ def _cols_kernel_v(N0, N1, template_mode, L):
                 sb = wkr * 2 * N0
                 c = p % C
                 for rg in range((Hsrc + L - 1) // L):
-                    re = load_block(Zre, p, rg, k0)
-                    im = load_block(Zim, p, rg, k0)
+                    zb = (p * G0 + rg) * 2 * N1 + k0
+                    re = load_block(Z, zb)
+                    im = load_block(Z, zb + N1)
                     for i in ti.static(range(L)):
                         r = rg * L + i
                         if r < Hsrc:
@@ -668,26 +673,27 @@ def _cols_kernel_v(N0, N1, template_mode, L):
                         # rows past N0 (tiny transforms only) are left as they are; rows_inv never reads them
                         rows_re = [S[sb + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
                         rows_im = [S[sb + N0 + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
+                        zb = (p * G0 + rg) * 2 * N1 + k0
                         for j in ti.static(range(L)):
-                            Zre[p, rg, k0 + j] = ti.Vector([rows_re[i][j] for i in ti.static(range(L))])
-                            Zim[p, rg, k0 + j] = ti.Vector([rows_im[i][j] for i in ti.static(range(L))])
+                            Z[zb + j] = ti.Vector([rows_re[i][j] for i in ti.static(range(L))])
+                            Z[zb + N1 + j] = ti.Vector([rows_im[i][j] for i in ti.static(range(L))])
                 it += workers
 
 
     @ti.kernel
-    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), Tre: _vec_arr(3), Tim: _vec_arr(3), S: _vec_arr(1),
+    def k(Z: _vec_arr(1), Tre: _vec_arr(3), Tim: _vec_arr(3), S: _vec_arr(1),
           twr: arr1f, twi: arr1f, P: ti.i32, C: ti.i32, Hsrc: ti.i32, oh: ti.i32, scale: ti.f32,
           workers: ti.i32):
-        body(Zre, Zim, Tre, Tim, S, twr, twi, P, C, Hsrc, oh, scale, workers)
+        body(Z, Tre, Tim, S, twr, twi, P, C, Hsrc, oh, scale, workers)
 
     k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
 @functools.lru_cache(maxsize=None)
-def _rows_inv_kernel_v(N1, L, C, with_stats=False):
-    """CPU form of :func:`_rows_inv_kernel` for ``C`` channels: each channel is transformed in its own
-    scratch slot, then normalisation, clipping and the channel mean run on whole vectors (``inv`` in
+def _rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
+    """CPU form of :func:`_rows_inv_kernel` for ``C`` channels: each channel's row group is
+    transformed in place in ``Z``, then normalisation, clipping and the channel mean run on whole vectors (``inv`` in
     row-group layout), and each output row group is written once. ``with_stats``: also the per-row
     partials of :func:`_stats_kernel` (max and first argmax over columns [x0, x1), float64 sum and
     sum of squares in column order), from the values while they are in registers: the same numbers
@@ -695,9 +701,10 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
     maximum above the start value)."""
     assert L == VL
     run = _fft.inplace_func(N1, True)
+    G0 = -(-N0 // L)  # row groups of a plane in Z
 
     @ti.func
-    def body(Zre: ti.template(), Zim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), T, oh, ow, owa, workers, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1):
+    def body(Z: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), T, oh, ow, owa, workers, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1):
         G = (oh + L - 1) // L
         items = T * G
         inv_c = 1.0 / C
@@ -708,13 +715,7 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
                 rg = it % G
                 y0 = rg * L
                 for c in ti.static(range(C)):
-                    slot = wkr * C + c
-                    sb = slot * 2 * N1
-                    p = t * C + c
-                    for x in range(N1):
-                        S[sb + x] = Zre[p, rg, x]
-                        S[sb + N1 + x] = Zim[p, rg, x]
-                    run(S, sb, twr, twi)
+                    run(Z, ((t * C + c) * G0 + rg) * 2 * N1, twr, twi)
                 vs = ti.Vector.zero(ti.f64, L)
                 vq = ti.Vector.zero(ti.f64, L)
                 vbest = ti.Vector.zero(ti.f32, L) - 3.0e38
@@ -722,12 +723,12 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
                 for x in range(ow):
                     acc = ti.Vector.zero(ti.f32, L)
                     for c in ti.static(range(C)):
-                        sb = (wkr * C + c) * 2 * N1
+                        sb = ((t * C + c) * G0 + rg) * 2 * N1
                         num = ti.Vector.zero(ti.f32, L)
                         if x < owa:
-                            num = S[sb + x]
+                            num = Z[sb + x]
                         else:
-                            num = S[sb + N1 + (x - owa)]
+                            num = Z[sb + N1 + (x - owa)]
                         s = ti.math.clamp(num * inv[t * C + c, rg, x] * rinv[c], -1.0, 1.0) * inv_c
                         if ti.static(c == 0):
                             acc = s
@@ -758,11 +759,11 @@ def _rows_inv_kernel_v(N1, L, C, with_stats=False):
 
 
     @ti.kernel
-    def k(Zre: _vec_arr(3), Zim: _vec_arr(3), S: _vec_arr(1), twr: arr1f, twi: arr1f, inv: _vec_arr(3),
+    def k(Z: _vec_arr(1), twr: arr1f, twi: arr1f, inv: _vec_arr(3),
           rinv: arr1f, out: arr3f, T: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32,
           rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
           x0: ti.i32, x1: ti.i32):
-        body(Zre, Zim, S, twr, twi, inv, rinv, out, T, oh, ow, owa, workers, rmax, rarg, rsum, rsq, x0, x1)
+        body(Z, twr, twi, inv, rinv, out, T, oh, ow, owa, workers, rmax, rarg, rsum, rsq, x0, x1)
 
     k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
@@ -780,9 +781,9 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats):
     """The four CPU FFT-path kernels (denominators, rows forward, columns, rows inverse) as one
     launch: each launch that takes an array costs ~100 us here, whatever else it does."""
     inv_std = _inv_std_kernel_x(s, integer, elem).body
-    rows_fwd = _rows_fwd_kernel_v(N1, VL, elem).body
+    rows_fwd = _rows_fwd_kernel_v(N0, N1, VL, elem).body
     cols = _cols_kernel_v(N0, N1, False, VL).body
-    rows_inv = _rows_inv_kernel_v(N1, VL, C, with_stats).body
+    rows_inv = _rows_inv_kernel_v(N0, N1, VL, C, with_stats).body
     VS = ti.types.vector(_LV, ti.u32 if integer else ti.f64)
     V32 = ti.types.vector(_LV, ti.f32)
     sums = ti.types.ndarray(dtype=VS, ndim=2)
@@ -790,16 +791,34 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats):
     @ti.kernel
     def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
           c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
-          mu: arr1f, Zre: _vec_arr(3), Zim: _vec_arr(3), S1: _vec_arr(1), S2: _vec_arr(1), S3: _vec_arr(1),
+          mu: arr1f, Z: _vec_arr(1), S2: _vec_arr(1),
           tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f, out: arr3f,
           rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
-          T: ti.i32, H: ti.i32, W: ti.i32, h: ti.i32, w: ti.i32, nch: ti.i32, wk0: ti.i32, rtol: ti.f64,
-          Wa: ti.i32, xb: ti.i32, Wb: ti.i32, wk1: ti.i32, oh: ti.i32, wk2: ti.i32, ow: ti.i32, owa: ti.i32,
-          wk3: ti.i32, x0: ti.i32, x1: ti.i32):
+          geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64):
+        # the integer parameters come in one array: Taichi's Python side costs ~7 us per argument
+        T, H, W, h, w, nch, wk0 = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5], geom[6]
+        Wa, xb, Wb, wk1, oh, wk2 = geom[7], geom[8], geom[9], geom[10], geom[11], geom[12]
+        ow, owa, wk3, x0, x1 = geom[13], geom[14], geom[15], geom[16], geom[17]
         inv_std(img, inv, c1, c2, p1, p2, rbuf, T, H, W, C, h, w, nch, wk0, rtol)
-        rows_fwd(img, mu, Zre, Zim, S1, tw1r, tw1i, T, H, C, Wa, xb, Wb, wk1)
-        cols(Zre, Zim, Tre, Tim, S2, tw0r, tw0i, T * C, C, H, oh, 1.0, wk2)
-        rows_inv(Zre, Zim, S3, tw1r, tw1i, inv, rinv, out, T, oh, ow, owa, wk3, rmax, rarg, rsum, rsq, x0, x1)
+        rows_fwd(img, mu, Z, tw1r, tw1i, T, H, C, Wa, xb, Wb, wk1)
+        cols(Z, Tre, Tim, S2, tw0r, tw0i, T * C, C, H, oh, 1.0, wk2)
+        rows_inv(Z, tw1r, tw1i, inv, rinv, out, T, oh, ow, owa, wk3, rmax, rarg, rsum, rsq, x0, x1)
+
+    return k
+
+
+@functools.lru_cache(maxsize=None)
+def _template_kernel_v(N0, N1):
+    """The template's spectrum on CPU (rows forward, then columns in template mode) as one launch."""
+    rows_fwd = _rows_fwd_kernel_v(N0, N1, VL, "<f4").body
+    cols = _cols_kernel_v(N0, N1, True, VL).body
+
+    @ti.kernel
+    def k(timg: _planes_arg("<f4"), mu: arr1f, Z: _vec_arr(1), Tre: _vec_arr(3), Tim: _vec_arr(3), S2: _vec_arr(1),
+          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, C: ti.i32, h: ti.i32, w: ti.i32, wk1: ti.i32,
+          wk2: ti.i32, scale: ti.f32):
+        rows_fwd(timg, mu, Z, tw1r, tw1i, 1, h, C, w, 0, 0, wk1)
+        cols(Z, Tre, Tim, S2, tw0r, tw0i, C, C, h, 0, scale, wk2)
 
     return k
 
@@ -1072,15 +1091,17 @@ class TemplateMatcher:
         return self._buf(name, ti.f32, (workers * 4 * n * self._L,))
 
     def _spectrum_bufs(self, planes):
-        """The spectrum between the FFT passes: (planes, N0, N1) floats, or in the CPU kernels'
-        row-group layout (planes, ceil(N0 / VL), N1) of VL-vectors."""
+        """The spectrum between the FFT passes, a tuple of the kernels' array arguments: real and
+        imaginary parts ``(planes, N0, N1)``, or for the CPU kernels one array of VL-vectors in
+        row-group layout: for each plane and group of VL rows, the real then the imaginary parts
+        of its N1 columns (``2 * N1`` vectors, the layout of :func:`._fft.inplace_func`, so the
+        row transforms run in place there)."""
         N0, N1 = self._g["N0"], self._g["N1"]
         if not self._vec:
             return self._buf("Zre", ti.f32, (planes, N0, N1)), self._buf("Zim", ti.f32, (planes, N0, N1))
         key = ("Zv", planes, N0, N1)
         if key not in self._bufs:
-            shape = (planes, -(-N0 // VL), N1)
-            self._bufs[key] = (ti.Vector.ndarray(VL, ti.f32, shape=shape), ti.Vector.ndarray(VL, ti.f32, shape=shape))
+            self._bufs[key] = (ti.Vector.ndarray(VL, ti.f32, shape=(planes * -(-N0 // VL) * 2 * N1,)),)
         return self._bufs[key]
 
     def _fft_kernels(self, template_mode=False, elem=None, stats=False):
@@ -1088,8 +1109,8 @@ class TemplateMatcher:
         the CPU kernels' frame dtype)."""
         g, L = self._g, self._L
         if self._vec:
-            return (_rows_fwd_kernel_v(g["N1"], L, elem), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
-                    _rows_inv_kernel_v(g["N1"], L, self._C, stats), _fft.vector_codegen())
+            return (_rows_fwd_kernel_v(g["N0"], g["N1"], L, elem), _cols_kernel_v(g["N0"], g["N1"], template_mode, L),
+                    _rows_inv_kernel_v(g["N0"], g["N1"], L, self._C, stats), _fft.vector_codegen())
         return (_rows_fwd_kernel(g["N1"], L), _cols_kernel(g["N0"], g["N1"], template_mode, L),
                 _rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
 
@@ -1100,25 +1121,33 @@ class TemplateMatcher:
         self._tw0 = _fft.twiddles(N0)
         self._tw1 = _fft.twiddles(N1)
         if self._vec:  # the template's spectrum as 8-column vectors, column group after column group
-            self._Tre = ti.Vector.ndarray(VL, ti.f32, shape=(C, N1 // VL, N0))
-            self._Tim = ti.Vector.ndarray(VL, ti.f32, shape=(C, N1 // VL, N0))
+            key = ("Tv", C, N0, N1)
+            if key not in self._bufs:
+                self._bufs[key] = (ti.Vector.ndarray(VL, ti.f32, shape=(C, N1 // VL, N0)),
+                                   ti.Vector.ndarray(VL, ti.f32, shape=(C, N1 // VL, N0)))
+            self._Tre, self._Tim = self._bufs[key]
         else:
             self._Tre = self._buf("Tre", ti.f32, (C, N0, N1))
             self._Tim = self._buf("Tim", ti.f32, (C, N0, N1))
-        Zre, Zim = self._spectrum_bufs(C)
+        Z = self._spectrum_bufs(C)
         timg = np.ascontiguousarray(self.template.reshape(1, h, w, C), dtype=np.float32)  # one kernel for all dtypes
         if self._vec:
             timg = self._planes(timg, keep=False)
         L = self._L
         G1 = (h + L - 1) // L
         wk = _workers(C * G1)
-        S = self._scratch("t1", wk, N1)
         wk2 = _workers(C * (N1 // L))
         S2 = self._scratch("t2", wk2, N0)
-        rows_fwd, cols, _, ctx = self._fft_kernels(template_mode=True, elem="<f4")
+        if self._vec:  # one launch; the rows are transformed in place in Z
+            with _fft.vector_codegen():
+                _template_kernel_v(N0, N1)(timg, self._mu, *Z, self._Tre, self._Tim, S2, *self._tw1, *self._tw0,
+                                           C, h, w, wk, wk2, 1.0 / (N0 * N1))
+            return
+        S = self._scratch("t1", wk, N1)
+        rows_fwd, cols, _, ctx = self._fft_kernels(template_mode=True)
         with ctx:
-            rows_fwd(timg, self._mu, Zre, Zim, S, *self._tw1, 1, h, C, w, 0, 0, wk)
-            cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, C, C, h, 0, 1.0 / (N0 * N1), wk2)
+            rows_fwd(timg, self._mu, *Z, S, *self._tw1, 1, h, C, w, 0, 0, wk)
+            cols(*Z, self._Tre, self._Tim, S2, *self._tw0, C, C, h, 0, 1.0 / (N0 * N1), wk2)
 
     def _planes(self, frames, keep=True):
         """Frames ``(T, H, W, C)`` as the CPU kernels read them: ``(T * C, H, Wp / 8, 8)``, plane
@@ -1176,7 +1205,8 @@ class TemplateMatcher:
             return out if batched else out[0]
         out = np.empty((T, oh, ow), np.float32)
         if self.method == "fft":
-            per = max(1, _MAX_PLANE_ELEMS // (C * self._g["N0"] * self._g["N1"]))
+            budget = _CPU_PLANE_ELEMS if self._vec else _MAX_PLANE_ELEMS
+            per = max(1, budget // (C * self._g["N0"] * self._g["N1"]))
         else:
             per = max(1, _MAX_PLANE_ELEMS // (C * oh * ow))
         per = min(per, T)
@@ -1257,18 +1287,20 @@ class TemplateMatcher:
             return
         g = self._g
         N0, N1, P = g["N0"], g["N1"], Tn * C
-        Zre, Zim = self._spectrum_bufs(P)
+        Z = self._spectrum_bufs(P)
         L = self._L
         wk1 = _workers(P * ((H + L - 1) // L))
-        S1 = self._scratch("s1", wk1, N1)
         wk2 = _workers(P * (N1 // L))
         S2 = self._scratch("s2", wk2, N0)
         wk3 = _workers(Tn * ((oh + L - 1) // L))
-        S3 = self._scratch("s3", wk3 * (C if self._vec else 1), N1)
+        S1 = S3 = ()  # the CPU forms transform the rows in place in Z
+        if not self._vec:
+            S1 = (self._scratch("s1", wk1, N1),)
+            S3 = (self._scratch("s3", wk3, N1),)
         rows_fwd, cols, rows_inv, ctx = self._fft_kernels(elem=frames.dtype.str, stats=partials is not None)
         with ctx:
-            rows_fwd(frames if planes is None else planes, self._mu, Zre, Zim, S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
-            cols(Zre, Zim, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
+            rows_fwd(frames if planes is None else planes, self._mu, *Z, *S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
+            cols(*Z, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
             if self._vec:
                 if partials is None:
                     if "nostats" not in self._bufs:
@@ -1277,9 +1309,9 @@ class TemplateMatcher:
                     part = self._bufs["nostats"]
                 else:
                     part = tuple(np.ascontiguousarray(a) for a in partials[:4]) + tuple(partials[4:])
-                rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *part)
+                rows_inv(*Z, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *part)
             else:
-                rows_inv(Zre, Zim, S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
+                rows_inv(*Z, *S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
 
     def _run_pipeline(self, frames, img, Tn, out, partials):
         """CPU FFT path: denominators, the three transform passes and (optionally) the per-row
@@ -1290,13 +1322,11 @@ class TemplateMatcher:
         g = self._g
         N0, N1, P, L = g["N0"], g["N1"], Tn * C, self._L
         inv, sums, (nch, wk0), variant = self._inv_std(frames, Tn, img, launch=False)
-        Zre, Zim = self._spectrum_bufs(P)
+        Z = self._spectrum_bufs(P)
         wk1 = _workers(P * ((H + L - 1) // L))
         wk2 = _workers(P * (N1 // L))
         wk3 = _workers(Tn * ((oh + L - 1) // L))
-        S1 = self._scratch("s1", wk1, N1)
         S2 = self._scratch("s2", wk2, N0)
-        S3 = self._scratch("s3", wk3 * C, N1)
         if partials is None:
             if "nostats" not in self._bufs:
                 self._bufs["nostats"] = (np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int32),
@@ -1306,9 +1336,10 @@ class TemplateMatcher:
             part = tuple(np.ascontiguousarray(a) for a in partials[:4]) + tuple(partials[4:])
         kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None)
         with _fft.vector_codegen():
-            kern(img, inv, *sums, self._mu, Zre, Zim, S1, S2, S3, *self._tw1, *self._tw0, self._Tre, self._Tim,
-                 self._rinv, out, *part[:4], Tn, H, W, h, w, nch, wk0, ZERO_VARIANCE_RTOL,
-                 g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"], wk3, *part[4:])
+            geom = np.array([Tn, H, W, h, w, nch, wk0, g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"],
+                             wk3, *part[4:]], np.int32)
+            kern(img, inv, *sums, self._mu, *Z, S2, *self._tw1, *self._tw0, self._Tre, self._Tim,
+                 self._rinv, out, *part[:4], geom, ZERO_VARIANCE_RTOL)
 
     def stats(self, image, region=None):
         """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`).
