@@ -18,8 +18,9 @@ module computes them with Taichi kernels:
     sizes), for small templates;
   - ``"fft"``: circular cross-correlation through a 2-D mixed-radix FFT written in Taichi
     (:mod:`._fft`; sizes ``2^a`` or ``3 * 2^a`` at least the frame), for the rest. Each real plane
-    is cut into a left and a right half (overlapping by ``w - 1`` columns) packed as the real and
-    imaginary parts of one complex image: because the template is real,
+    is cut into a left and a right half (overlapping by ``w - 1`` columns; the split is a multiple
+    of 8 columns, :func:`_fft_geometry`) packed as the real and imaginary parts of one complex
+    image: because the template is real,
     ``IFFT(FFT(left + i right) * conj(FFT(R)))`` is ``corr(left) + i corr(right)``, so one complex
     transform of half the width does the work of a real one. The forward transform along
     columns, the product with the template's spectrum and the inverse along columns run in one
@@ -29,10 +30,19 @@ module computes them with Taichi kernels:
 * :class:`TemplateMatcher` keeps the template's spectrum, statistics and all work buffers, so a
   tracker pays only the per-frame transforms.
 * On CPU the FFT path and its denominators run in "vector" forms (``*_v``, ``_inv_std_kernel_x``):
-  8-lane vector-typed work arrays in kernels compiled under :func:`._fft.vector_codegen`, so their
-  loads and stores are SIMD instructions (Taichi 1.7.4 scalarises vector stores otherwise). The
-  spectrum between the passes is kept as 8-row vectors (row-group layout), colour frames are
-  de-interleaved once, and the denominators take 8 columns per vector (prefix sums along the row).
+  8-lane vector-typed arrays in kernels compiled under :func:`._fft.vector_codegen`, so their
+  loads and stores are SIMD instructions (Taichi 1.7.4 scalarises vector stores otherwise):
+
+  - frames are read as planes of 8-column vectors (``TemplateMatcher._planes``: colour
+    de-interleaved, rows padded to a multiple of 8, data 64-byte aligned), one load per 8 pixels;
+  - the spectrum between the passes is one array of 8-row vectors (row-group layout), in which
+    the row transforms run in place (:func:`._fft.inplace_func`: decimation in frequency forward,
+    its stage-by-stage inverse back, the spectrum in digit-reversed order in between, which the
+    template's spectrum shares);
+  - the denominators take 8 columns per vector (prefix sums along the row);
+  - for frames of 256 x 256 and up the four passes run as one launch, in groups of at most ~4
+    planes (so that a group's spectrum stays near the caches).
+
   Same contract and tests; ``TemplateMatcher`` picks the forms by arch.
 """
 
@@ -420,20 +430,17 @@ def _rows_fwd_kernel(N1, L):
                 t = p // C
                 c = p % C
                 m = mu[c]
-                for x in range(Wb):
+                for x in range(N1):  # left half [0, Wa) + i right half [xb, xb + Wb), zeros after each
                     for l in ti.static(range(L)):
                         y = ti.min(y0 + l, H - 1)
-                        S[sb + x * L + l] = ti.cast(img[t, y, x, c], ti.f32) - m
-                        S[sb + N1 * L + x * L + l] = ti.cast(img[t, y, xb + x, c], ti.f32) - m
-                for x in range(Wb, Wa):
-                    for l in ti.static(range(L)):
-                        y = ti.min(y0 + l, H - 1)
-                        S[sb + x * L + l] = ti.cast(img[t, y, x, c], ti.f32) - m
-                        S[sb + N1 * L + x * L + l] = 0.0
-                for x in range(Wa, N1):
-                    for l in ti.static(range(L)):
-                        S[sb + x * L + l] = 0.0
-                        S[sb + N1 * L + x * L + l] = 0.0
+                        a = 0.0
+                        b = 0.0
+                        if x < Wa:
+                            a = ti.cast(img[t, y, x, c], ti.f32) - m
+                        if x < Wb:
+                            b = ti.cast(img[t, y, xb + x, c], ti.f32) - m
+                        S[sb + x * L + l] = a
+                        S[sb + N1 * L + x * L + l] = b
                 run(S, wkr, twr, twi)
                 for x in range(N1):
                     for l in ti.static(range(L)):
