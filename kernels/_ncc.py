@@ -91,6 +91,13 @@ arr2d = ti.types.ndarray(dtype=ti.f64, ndim=2)
 arr3d = ti.types.ndarray(dtype=ti.f64, ndim=3)
 
 
+#: Taichi 1.7.4 runs a CPU range-for on one thread when it has fewer than ~1024 iterations
+#: (measured here: 512 iterations of equal work used 1.00 cores, 1024 used 1.99). The kernels
+#: below have a few dozen work items, so their outermost loop runs ``workers * spread`` >= this
+#: many iterations, of which every ``spread``-th does a worker's share and the rest nothing.
+_CPU_SPREAD = 1024
+
+
 def _workers(items):
     return _fft.workers_for(items)
 
@@ -109,8 +116,12 @@ def _inv_std_kernel(img: ti.types.ndarray(ndim=4), inv: arr3f, c1: arr2d, c2: ar
     ow = W - w + 1
     n = ti.f64(h * w)
     items = T * C * nch
-    for wkr in range(workers):
+    spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+    for task in range(workers * spread):
+        wkr = task // spread
         it = wkr
+        if task % spread != 0:  # the other iterations do nothing
+            it = items
         while it < items:
             p = it // nch
             ch = it % nch
@@ -236,8 +247,12 @@ def _inv_std_kernel_x(s, integer, elem):
         q0 = w // _LV
         n_rg = (oh + _LV - 1) // _LV
         items = T * C * nch
-        for wkr in range(workers):
+        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        for task in range(workers * spread):
+            wkr = task // spread
             it = wkr
+            if task % spread != 0:  # the other iterations do nothing
+                it = items
             while it < items:
                 p = it // nch
                 ch = it % nch
@@ -595,8 +610,12 @@ def _rows_fwd_kernel_v(N0, N1, L, elem):
     def body(img: ti.template(), mu: ti.template(), Z: ti.template(), twr: ti.template(), twi: ti.template(), T, H, C, Wa, xb, Wb, workers):
         G = (H + L - 1) // L
         items = T * C * G
-        for wkr in range(workers):
+        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        for task in range(workers * spread):
+            wkr = task // spread
             it = wkr
+            if task % spread != 0:  # the other iterations do nothing
+                it = items
             while it < items:
                 p = it // G  # plane
                 rg = it % G
@@ -640,8 +659,12 @@ def _cols_kernel_v(N0, N1, template_mode, L):
     def body(Z: ti.template(), Tre: ti.template(), Tim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), P, C, Hsrc, oh, scale, workers):
         G = N1 // L
         items = P * G
-        for wkr in range(workers):
+        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        for task in range(workers * spread):
+            wkr = task // spread
             it = wkr
+            if task % spread != 0:  # the other iterations do nothing
+                it = items
             while it < items:
                 p = it // G
                 k0 = (it % G) * L
@@ -715,8 +738,12 @@ def _rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
         G = (oh + L - 1) // L
         items = T * G
         inv_c = 1.0 / C
-        for wkr in range(workers):
+        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        for task in range(workers * spread):
+            wkr = task // spread
             it = wkr
+            if task % spread != 0:  # the other iterations do nothing
+                it = items
             while it < items:
                 t = it // G
                 rg = it % G
