@@ -1336,16 +1336,18 @@ class TemplateMatcher:
             rows_fwd(frames if planes is None else planes, self._mu, *Z, *S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
             cols(*Z, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
             if self._vec:
-                if partials is None:
-                    if "nostats" not in self._bufs:
-                        self._bufs["nostats"] = (np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int32),
-                                                 np.zeros((1, 1)), np.zeros((1, 1)), 0, 1)
-                    part = self._bufs["nostats"]
-                else:
-                    part = tuple(np.ascontiguousarray(a) for a in partials[:4]) + tuple(partials[4:])
-                rows_inv(*Z, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *part)
+                rows_inv(*Z, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *self._stats_args(partials))
             else:
                 rows_inv(*Z, *S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
+
+    def _stats_args(self, partials):
+        """The per-row statistics arguments of the CPU inverse row pass: ``partials`` or dummies."""
+        if partials is not None:
+            return tuple(np.ascontiguousarray(a) for a in partials[:4]) + tuple(partials[4:])
+        if "nostats" not in self._bufs:
+            self._bufs["nostats"] = (np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int32),
+                                     np.zeros((1, 1)), np.zeros((1, 1)), 0, 1)
+        return self._bufs["nostats"]
 
     def _run_pipeline(self, frames, img, Tn, out, partials):
         """CPU FFT path: denominators, the three transform passes and (optionally) the per-row
@@ -1361,13 +1363,7 @@ class TemplateMatcher:
         wk2 = _workers(P * (N1 // L))
         wk3 = _workers(Tn * ((oh + L - 1) // L))
         S2 = self._scratch("s2", wk2, N0)
-        if partials is None:
-            if "nostats" not in self._bufs:
-                self._bufs["nostats"] = (np.zeros((1, 1), np.float32), np.zeros((1, 1), np.int32),
-                                         np.zeros((1, 1)), np.zeros((1, 1)), 0, 1)
-            part = self._bufs["nostats"]
-        else:
-            part = tuple(np.ascontiguousarray(a) for a in partials[:4]) + tuple(partials[4:])
+        part = self._stats_args(partials)
         kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None)
         with _fft.vector_codegen():
             geom = np.array([Tn, H, W, h, w, nch, wk0, g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"],

@@ -278,3 +278,47 @@ def test_large_frames_single_launch_path(rng, channels, dtype):
     np.testing.assert_array_equal(st.max, again.max)
     np.testing.assert_allclose(st.std, again.std, rtol=0, atol=1e-12)
     assert (st.x[1], st.y[1]) == (100, 40)
+
+
+def test_fft_geometry_split():
+    """The plane is split at a multiple of 8 output columns (the CPU kernels load the right half in
+    whole 8-column blocks), and both halves fit the transform."""
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        H, W = rng.integers(1, 700, 2)
+        h, w = rng.integers(1, H + 1), rng.integers(1, W + 1)
+        g = _ncc._fft_geometry(H, W, h, w)
+        ow = W - w + 1
+        assert g["ow"] == ow and 0 < g["owa"] <= ow
+        assert g["owa"] == ow or g["owa"] % 8 == 0
+        assert g["Wa"] == g["owa"] + w - 1 <= W and g["xb"] == g["owa"]
+        assert g["Wb"] == (ow - g["owa"] + w - 1 if g["owa"] < ow else 0)
+        assert g["xb"] + g["Wb"] <= W and max(g["Wa"], g["Wb"]) <= g["N1"] and g["N0"] >= H
+
+
+@pytest.mark.parametrize("layout", ["aligned", "misaligned", "odd width"])
+@pytest.mark.parametrize("dtype", [np.uint8, np.float32])
+def test_frame_layouts(rng, layout, dtype, monkeypatch):
+    """On CPU the FFT path reads frames as 8-column vectors: a gray frame of a width divisible by 8
+    whose data is 64-byte aligned is read in place, others are copied (misaligned data would fault
+    on aligned vector loads). Every layout gives the reference's surfaces, in batches split into
+    launch groups of one frame too."""
+    W = 45 if layout == "odd width" else 48
+    frames = _image(rng, dtype, (3, 37, W))
+    if layout == "aligned":
+        buf = _ncc._aligned_zeros(frames.shape, dtype)
+        buf[...] = frames
+        frames = buf
+        assert frames.ctypes.data % 64 == 0
+    elif layout == "misaligned":
+        big = np.zeros(frames.size + 1, dtype)
+        big[1:] = frames.ravel()
+        frames = big[1:].reshape(frames.shape)
+        assert frames.ctypes.data % 64 != 0
+    tpl = np.ascontiguousarray(frames[1, 6:19, 10:31])
+    m = kernels.TemplateMatcher(tpl, frames.shape[1:], method="fft")
+    want = np.stack([ref.match_template(np.ascontiguousarray(f), tpl) for f in frames])
+    assert np.abs(m.surface(frames) - want).max() <= PARITY
+    assert np.abs(m.surface(frames[2]) - want[2]).max() <= PARITY
+    monkeypatch.setattr(_ncc, "_CPU_PLANE_ELEMS", 1)  # one frame a launch group
+    assert np.abs(m.surface(frames) - want).max() <= PARITY
