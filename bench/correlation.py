@@ -110,6 +110,61 @@ def run_suite(quick=False, sizes=None, templates=None, repeats=None):
     return out
 
 
+def plot_records(rows, path, title=""):
+    """The suite's figure: each configuration's speed relative to OpenCV (OpenCV's time over ours,
+    > 1 faster), bars per template size, one panel per frame size; gray and RGB, one frame per
+    call, batches of 8 and ``match_template`` (template prepared on every call). The harness draws
+    it instead of its generic throughput plot (``plot_run``). Returns ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    def ms(r):
+        return r["ms_per_item"]
+
+    ours = [r for r in rows if r["impl"] == "taichi"]
+    sizes = list(dict.fromkeys(r["size"] for r in ours))
+    series = [("TemplateMatcher", None, "TemplateMatcher, one frame"), ("TemplateMatcher", BATCH, f"batch of {BATCH}"),
+              ("match_template", None, "match_template (one-shot)")]
+    fig, axes = plt.subplots(1, len(sizes), figsize=(6.0 * len(sizes), 4.2), squeeze=False)
+    for ax, size in zip(axes.flat, sizes):
+        labels, x = [], 0
+        xt, xl = [], []
+        for channels in (1, 3):
+            tpls = sorted({r["params"]["template"] for r in ours if r["size"] == size and r["params"]["channels"] == channels})
+            for t in tpls:
+                for i, (kernel, batch, name) in enumerate(series):
+                    def pick(impl):
+                        for r in rows:
+                            p = r["params"]
+                            if (r["kernel"] == kernel and r["impl"] == impl and r["size"] == size
+                                    and p["channels"] == channels and p["template"] == t and p.get("batch") == batch):
+                                return r
+                    a, b = pick("taichi"), pick("opencv")
+                    if a is None or b is None:
+                        continue
+                    ax.bar(x + i * 0.27, ms(b) / ms(a), width=0.26, color=f"C{i}",
+                           label=name if name not in labels else None)
+                    labels.append(name)
+                xt.append(x + 0.27)
+                xl.append(f"{'gray' if channels == 1 else 'RGB'}\n{t}")
+                x += 1
+            x += 0.5
+        ax.axhline(1.0, color="k", lw=0.8)
+        ax.set_xticks(xt)
+        ax.set_xticklabels(xl, fontsize=7)
+        ax.set_ylabel("OpenCV time / ours (> 1: faster)")
+        ax.set_title(f"correlation {size}: template size", fontsize=10)
+        ax.grid(True, axis="y", alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle(title, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def table(results):
     """Markdown table: one row per size/template/channels."""
     rows = []

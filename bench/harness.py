@@ -810,6 +810,14 @@ def update_readme(readme_path, content):
 
 
 # --------------------------------------------------------------------------- plots
+def _suite_module(suite):
+    """bench/<suite>.py as a module, or None (for a suite-specific figure, ``plot_records``)."""
+    try:
+        return importlib.import_module(suite)
+    except Exception:
+        return None
+
+
 def plot_run(run_doc, plot_dir):
     """One log-log PNG per suite: throughput against pixels, a line per backend/impl and per reference.
 
@@ -828,6 +836,13 @@ def plot_run(run_doc, plot_dir):
     for suite in run_doc["suites"]:
         rows = [r for r in rows_all if r["suite"] == suite]
         if not rows:
+            continue
+        title = ("quick configuration — " if run_doc.get("quick") else "") + run_doc["created"]
+        custom = getattr(_suite_module(suite), "plot_records", None)
+        if custom is not None:  # the suite draws its own figure, from its first backend's records
+            first = min(_arch_order(run_doc).items(), key=lambda kv: kv[1])[0]
+            plot_dir.mkdir(parents=True, exist_ok=True)
+            written.append(custom([r for r in rows if r["arch"] == first], plot_dir / f"{suite}.png", title))
             continue
         dkeys = _distinguishing(rows)
         kernels_order = list(dict.fromkeys(r["kernel"] for r in rows))
@@ -862,17 +877,21 @@ def plot_run(run_doc, plot_dir):
             ax.set_ylabel(f"throughput ({krows[0]['unit']})")
             ax.set_title(f"{suite}: {kernel}", fontsize=10)
             ax.grid(True, which="both", alpha=0.3)
-            ax.legend(fontsize=7)
+            if len(lines) <= 6:
+                ax.legend(fontsize=7)
+            else:  # many lines (one per template and channel count): the legend goes below the axes,
+                # outside the layout (savefig's tight box takes it in)
+                leg = ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
+                leg.set_in_layout(False)
         for ax in list(axes.flat)[len(kernels_order):]:
             ax.set_visible(False)
-        title = ("quick configuration — " if run_doc.get("quick") else "") + run_doc["created"]
         if any(_is_stand_in(r) for r in rows):
             title += "\n† the NumPy/SciPy twin standing in under the kernel's public name"
         fig.suptitle(title, fontsize=8)
         fig.tight_layout()
         plot_dir.mkdir(parents=True, exist_ok=True)
         path = plot_dir / f"{suite}.png"
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, bbox_inches="tight")  # "tight" keeps legends drawn below the axes
         plt.close(fig)
         written.append(path)
     return written
