@@ -1277,10 +1277,11 @@ class TemplateMatcher:
             _col_sums_kernel(frames, c1, c2, Tn, H, W, C, h, rows)
             _row_sums_kernel(c1, c2, inv, P, oh, ow, w, cols, float(h * w), ZERO_VARIANCE_RTOL)
             return inv
-        # chunks per plane, so that every CPU thread has one (no more: the column sums restart
-        # per chunk, h rows of extra reads each)
+        # chunks per plane: ~4 per CPU thread, so that a thread that starts late or stalls (a vCPU
+        # here can take ~1 ms to wake) holds up a small share; each chunk restarts the column sums
+        # (h rows of reads, ~10% of a chunk's work at 640x480)
         threads = ti.lang.impl.current_cfg().cpu_max_num_threads
-        nch = max(1, min(oh, -(-threads // P)))
+        nch = max(1, min(-(-oh // 8), -(-4 * threads // P)))
         wk = _workers(P * nch)
         if vec:
             wb = -(-W // _LV)
