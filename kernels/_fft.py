@@ -101,6 +101,57 @@ def next_fft_size(n, multiple=1):
 
 
 @functools.lru_cache(maxsize=None)
+def butterflies(sign):
+    """``{r: ti.func(xr, xi) -> (yr, yi)}``: the length-``r`` DFTs (r = 8, 4, 3, 2) of lists of real
+    and imaginary parts, outputs in natural order, forward (``sign=1``) or inverse (``-1``:
+    conjugate); elements may be vectors (8 sequences at once) or scalars. Both transform forms
+    use them."""
+
+    @ti.func
+    def dft4(ar, ai, br, bi, cr, ci, dr, di):
+        apcr = ar + cr
+        apci = ai + ci
+        amcr = ar - cr
+        amci = ai - ci
+        bpdr = br + dr
+        bpdi = bi + di
+        jr = (di - bi) * sign  # j (b - d), j = +i forward and -i inverse
+        ji = (br - dr) * sign
+        return [apcr + bpdr, amcr - jr, apcr - bpdr, amcr + jr], [apci + bpdi, amci - ji, apci - bpdi, amci + ji]
+
+    @ti.func
+    def bfly8(xr, xi):
+        er, ei = dft4(xr[0], xi[0], xr[2], xi[2], xr[4], xi[4], xr[6], xi[6])
+        orr, oi = dft4(xr[1], xi[1], xr[3], xi[3], xr[5], xi[5], xr[7], xi[7])
+        # W8^k O_k: W8 = (1 - i sign) / sqrt 2, W8^2 = -i sign, W8^3 = (-1 - i sign) / sqrt 2
+        tr = [orr[0], (orr[1] + sign * oi[1]) * _RSQRT2, sign * oi[2], (sign * oi[3] - orr[3]) * _RSQRT2]
+        tq = [oi[0], (oi[1] - sign * orr[1]) * _RSQRT2, -sign * orr[2],
+              (oi[3] + sign * orr[3]) * -_RSQRT2]  # no unary minus on vectors (see jr)
+        return ([er[k] + tr[k] for k in ti.static(range(4))] + [er[k] - tr[k] for k in ti.static(range(4))],
+                [ei[k] + tq[k] for k in ti.static(range(4))] + [ei[k] - tq[k] for k in ti.static(range(4))])
+
+    @ti.func
+    def bfly4(xr, xi):
+        return dft4(xr[0], xi[0], xr[1], xi[1], xr[2], xi[2], xr[3], xi[3])
+
+    @ti.func
+    def bfly3(xr, xi):
+        sr = xr[1] + xr[2]
+        si_ = xi[1] + xi[2]
+        mr = xr[0] - 0.5 * sr  # a - (b + c) / 2 and -+i sin(2 pi / 3) (b - c)
+        mi = xi[0] - 0.5 * si_
+        tr = _SIN60 * (xi[1] - xi[2]) * sign
+        tq = -_SIN60 * (xr[1] - xr[2]) * sign
+        return [xr[0] + sr, mr + tr, mr - tr], [xi[0] + si_, mi + tq, mi - tq]
+
+    @ti.func
+    def bfly2(xr, xi):
+        return [xr[0] + xr[1], xr[0] - xr[1]], [xi[0] + xi[1], xi[0] - xi[1]]
+
+    return {8: bfly8, 4: bfly4, 3: bfly3, 2: bfly2}
+
+
+@functools.lru_cache(maxsize=None)
 def stages_func(n, lanes, inverse, start):
     """A ``ti.func(S, wkr, twr, twi)`` running all stages of a length-``n`` Stockham transform.
 
@@ -119,18 +170,7 @@ def stages_func(n, lanes, inverse, start):
     sign = -1.0 if inverse else 1.0  # inverse: conjugate twiddles, and -i for +i
     stages = plan(n)
 
-    @ti.func
-    def dft4(ar, ai, br, bi, cr, ci, dr, di):
-        """Length-4 transform of (a, b, c, d) in this direction: lists of real and imaginary parts."""
-        apcr = ar + cr
-        apci = ai + ci
-        amcr = ar - cr
-        amci = ai - ci
-        bpdr = br + dr
-        bpdi = bi + di
-        jr = (di - bi) * sign  # j (b - d), j = +i forward and -i inverse
-        ji = (br - dr) * sign
-        return [apcr + bpdr, amcr - jr, apcr - bpdr, amcr + jr], [apci + bpdi, amci - ji, apci - bpdi, amci + ji]
+    bfly = butterflies(sign)
 
     @ti.func
     def twiddled(S: ti.template(), i, xr, xi, wr, wi):
@@ -147,90 +187,19 @@ def stages_func(n, lanes, inverse, start):
             dst = ti.static((1 - (start + si) % 2) * blk)
             step = ti.static(n // span)  # twiddle index step
             sl = ti.static(stride * E)
-            if ti.static(r == 8):
-                n8 = ti.static(span // 8)
-                for p in range(n8):
-                    ia = src + p * sl
-                    io = dst + 8 * p * sl
-                    for ql in range(sl):
-                        xr = [S[b0 + ia + m * n8 * sl + ql] for m in ti.static(range(8))]
-                        xi = [S[b0 + half_len + ia + m * n8 * sl + ql] for m in ti.static(range(8))]
-                        # two length-4 transforms (even and odd inputs)
-                        er, ei = dft4(xr[0], xi[0], xr[2], xi[2], xr[4], xi[4], xr[6], xi[6])
-                        orr, oi = dft4(xr[1], xi[1], xr[3], xi[3], xr[5], xi[5], xr[7], xi[7])
-                        # W8^k O_k: W8 = (1 - i sign) / sqrt 2, W8^2 = -i sign, W8^3 = (-1 - i sign) / sqrt 2
-                        tr = [orr[0],
-                              (orr[1] + sign * oi[1]) * _RSQRT2,
-                              sign * oi[2],
-                              (sign * oi[3] - orr[3]) * _RSQRT2]
-                        tq = [oi[0],
-                              (oi[1] - sign * orr[1]) * _RSQRT2,
-                              -sign * orr[2],
-                              (oi[3] + sign * orr[3]) * -_RSQRT2]  # no unary minus on vectors (see jr)
-                        for k in ti.static(range(8)):
-                            yr = er[k % 4] + tr[k % 4] if ti.static(k < 4) else er[k % 4] - tr[k % 4]
-                            yi = ei[k % 4] + tq[k % 4] if ti.static(k < 4) else ei[k % 4] - tq[k % 4]
-                            if ti.static(k == 0):
-                                S[b0 + io + ql] = yr
-                                S[b0 + half_len + io + ql] = yi
-                            else:
-                                twiddled(S, b0 + io + k * sl + ql, yr, yi, twr[k * p * step], twi[k * p * step] * sign)
-            elif ti.static(r == 4):
-                n1 = ti.static(span // 4)
-                for p in range(n1):
-                    w = [(twr[k * p * step], twi[k * p * step] * sign) for k in ti.static(range(1, 4))]
-                    ia = src + p * sl
-                    io = dst + 4 * p * sl
-                    for ql in range(sl):
-                        xr = [S[b0 + ia + m * n1 * sl + ql] for m in ti.static(range(4))]
-                        xi = [S[b0 + half_len + ia + m * n1 * sl + ql] for m in ti.static(range(4))]
-                        yr, yi = dft4(xr[0], xi[0], xr[1], xi[1], xr[2], xi[2], xr[3], xi[3])
-                        S[b0 + io + ql] = yr[0]
-                        S[b0 + half_len + io + ql] = yi[0]
-                        for k in ti.static(range(1, 4)):
-                            twiddled(S, b0 + io + k * sl + ql, yr[k], yi[k], w[k - 1][0], w[k - 1][1])
-            elif ti.static(r == 3):
-                n3 = ti.static(span // 3)
-                for p in range(n3):
-                    w1r = twr[p * step]
-                    w1i = twi[p * step] * sign
-                    w2r = twr[2 * p * step]
-                    w2i = twi[2 * p * step] * sign
-                    ia = src + p * sl
-                    io = dst + 3 * p * sl
-                    for ql in range(sl):
-                        ar = S[b0 + ia + ql]
-                        ai = S[b0 + half_len + ia + ql]
-                        br = S[b0 + ia + n3 * sl + ql]
-                        bi = S[b0 + half_len + ia + n3 * sl + ql]
-                        cr = S[b0 + ia + 2 * n3 * sl + ql]
-                        ci = S[b0 + half_len + ia + 2 * n3 * sl + ql]
-                        sr = br + cr
-                        si_ = bi + ci
-                        # a - (b + c) / 2 and -+i sin(2 pi / 3) (b - c)
-                        mr = ar - 0.5 * sr
-                        mi = ai - 0.5 * si_
-                        tr = _SIN60 * (bi - ci) * sign
-                        tq = -_SIN60 * (br - cr) * sign
-                        S[b0 + io + ql] = ar + sr
-                        S[b0 + half_len + io + ql] = ai + si_
-                        twiddled(S, b0 + io + sl + ql, mr + tr, mi + tq, w1r, w1i)
-                        twiddled(S, b0 + io + 2 * sl + ql, mr - tr, mi - tq, w2r, w2i)
-            else:
-                m = ti.static(span // 2)
-                for p in range(m):
-                    wr = twr[p * step]
-                    wi = twi[p * step] * sign
-                    ia = src + p * sl
-                    io = dst + 2 * p * sl
-                    for ql in range(sl):
-                        ar = S[b0 + ia + ql]
-                        ai = S[b0 + half_len + ia + ql]
-                        br = S[b0 + ia + m * sl + ql]
-                        bi = S[b0 + half_len + ia + m * sl + ql]
-                        S[b0 + io + ql] = ar + br
-                        S[b0 + half_len + io + ql] = ai + bi
-                        twiddled(S, b0 + io + sl + ql, ar - br, ai - bi, wr, wi)
+            nr = ti.static(span // r)
+            for p in range(nr):
+                w = [(twr[k * p * step], twi[k * p * step] * sign) for k in ti.static(range(1, r))]
+                ia = src + p * sl
+                io = dst + r * p * sl
+                for ql in range(sl):
+                    xr = [S[b0 + ia + m * nr * sl + ql] for m in ti.static(range(r))]
+                    xi = [S[b0 + half_len + ia + m * nr * sl + ql] for m in ti.static(range(r))]
+                    yr, yi = ti.static(bfly[r])(xr, xi)
+                    S[b0 + io + ql] = yr[0]
+                    S[b0 + half_len + io + ql] = yi[0]
+                    for k in ti.static(range(1, r)):
+                        twiddled(S, b0 + io + k * sl + ql, yr[k], yi[k], w[k - 1][0], w[k - 1][1])
 
     return run
 
@@ -275,48 +244,7 @@ def inplace_func(n, inverse):
     if inverse:
         order.reverse()
 
-    @ti.func
-    def dft4(ar, ai, br, bi, cr, ci, dr, di):
-        apcr = ar + cr
-        apci = ai + ci
-        amcr = ar - cr
-        amci = ai - ci
-        bpdr = br + dr
-        bpdi = bi + di
-        jr = (di - bi) * sign  # j (b - d), j = +i forward and -i inverse
-        ji = (br - dr) * sign
-        return [apcr + bpdr, amcr - jr, apcr - bpdr, amcr + jr], [apci + bpdi, amci - ji, apci - bpdi, amci + ji]
-
-    @ti.func
-    def bfly8(xr, xi):
-        er, ei = dft4(xr[0], xi[0], xr[2], xi[2], xr[4], xi[4], xr[6], xi[6])
-        orr, oi = dft4(xr[1], xi[1], xr[3], xi[3], xr[5], xi[5], xr[7], xi[7])
-        # W8^k O_k: W8 = (1 - i sign) / sqrt 2, W8^2 = -i sign, W8^3 = (-1 - i sign) / sqrt 2
-        tr = [orr[0], (orr[1] + sign * oi[1]) * _RSQRT2, sign * oi[2], (sign * oi[3] - orr[3]) * _RSQRT2]
-        tq = [oi[0], (oi[1] - sign * orr[1]) * _RSQRT2, -sign * orr[2],
-              (oi[3] + sign * orr[3]) * -_RSQRT2]  # no unary minus on vectors (see jr)
-        return ([er[k] + tr[k] for k in ti.static(range(4))] + [er[k] - tr[k] for k in ti.static(range(4))],
-                [ei[k] + tq[k] for k in ti.static(range(4))] + [ei[k] - tq[k] for k in ti.static(range(4))])
-
-    @ti.func
-    def bfly4(xr, xi):
-        return dft4(xr[0], xi[0], xr[1], xi[1], xr[2], xi[2], xr[3], xi[3])
-
-    @ti.func
-    def bfly3(xr, xi):
-        sr = xr[1] + xr[2]
-        si_ = xi[1] + xi[2]
-        mr = xr[0] - 0.5 * sr  # a - (b + c) / 2 and -+i sin(2 pi / 3) (b - c)
-        mi = xi[0] - 0.5 * si_
-        tr = _SIN60 * (xi[1] - xi[2]) * sign
-        tq = -_SIN60 * (xr[1] - xr[2]) * sign
-        return [xr[0] + sr, mr + tr, mr - tr], [xi[0] + si_, mi + tq, mi - tq]
-
-    @ti.func
-    def bfly2(xr, xi):
-        return [xr[0] + xr[1], xr[0] - xr[1]], [xi[0] + xi[1], xi[0] - xi[1]]
-
-    bfly = {8: bfly8, 4: bfly4, 3: bfly3, 2: bfly2}  # length-r DFTs in this direction, natural order
+    bfly = butterflies(sign)  # length-r DFTs in this direction, natural order
 
     @ti.func
     def run(S: ti.template(), b0, twr: ti.template(), twi: ti.template()):
