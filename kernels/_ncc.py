@@ -811,9 +811,11 @@ _PIPELINE_MIN_PIXELS = 256 * 256
 
 
 @functools.lru_cache(maxsize=None)
-def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats):
+def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template=False):
     """The four CPU FFT-path kernels (denominators, rows forward, columns, rows inverse) as one
-    launch: each launch that takes an array costs ~100 us here, whatever else it does."""
+    launch: each launch that takes an array costs ~100 us here, whatever else it does.
+    ``with_template``: the template's spectrum first, in the same launch (one-shot
+    :func:`match_template`; ``timg``, ``tscale`` and ``geom[18:20]`` describe it)."""
     inv_std = _inv_std_kernel_x(s, integer, elem).body
     rows_fwd = _rows_fwd_kernel_v(N0, N1, VL, elem).body
     cols = _cols_kernel_v(N0, N1, False, VL).body
@@ -822,13 +824,8 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats):
     V32 = ti.types.vector(_LV, ti.f32)
     sums = ti.types.ndarray(dtype=VS, ndim=2)
 
-    @ti.kernel
-    def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
-          c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
-          mu: arr1f, Z: _vec_arr(1), S2: _vec_arr(1),
-          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f, out: arr3f,
-          rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
-          geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64):
+    @ti.func
+    def stages(img: ti.template(), inv: ti.template(), c1: ti.template(), c2: ti.template(), p1: ti.template(), p2: ti.template(), rbuf: ti.template(), mu: ti.template(), Z: ti.template(), S2: ti.template(), tw1r: ti.template(), tw1i: ti.template(), tw0r: ti.template(), tw0i: ti.template(), Tre: ti.template(), Tim: ti.template(), rinv: ti.template(), out: ti.template(), rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), geom: ti.template(), rtol):
         # the integer parameters come in one array: Taichi's Python side costs ~7 us per argument
         T, H, W, h, w, nch, wk0 = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5], geom[6]
         Wa, xb, Wb, wk1, oh, wk2 = geom[7], geom[8], geom[9], geom[10], geom[11], geom[12]
@@ -838,7 +835,36 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats):
         cols(Z, Tre, Tim, S2, tw0r, tw0i, T * C, C, H, oh, 1.0, wk2)
         rows_inv(Z, tw1r, tw1i, inv, rinv, out, T, oh, ow, owa, wk3, rmax, rarg, rsum, rsq, x0, x1)
 
-    return k
+    if not with_template:
+        @ti.kernel
+        def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
+              c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
+              mu: arr1f, Z: _vec_arr(1), S2: _vec_arr(1),
+              tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f,
+              out: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
+              geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64):
+            stages(img, inv, c1, c2, p1, p2, rbuf, mu, Z, S2, tw1r, tw1i, tw0r, tw0i, Tre, Tim, rinv, out,
+                   rmax, rarg, rsum, rsq, geom, rtol)
+
+        return k
+
+    t_rows = _rows_fwd_kernel_v(N0, N1, VL, "<f4").body
+    t_cols = _cols_kernel_v(N0, N1, True, VL).body
+
+    @ti.kernel
+    def kt(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
+           c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
+           mu: arr1f, Z: _vec_arr(1), S2: _vec_arr(1),
+           tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f,
+           out: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
+           geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64, timg: _planes_arg("<f4"), tscale: ti.f32):
+        h, w, wkt1, wkt2 = geom[3], geom[4], geom[18], geom[19]
+        t_rows(timg, mu, Z, tw1r, tw1i, 1, h, C, w, 0, 0, wkt1)  # Z is then overwritten by the frames
+        t_cols(Z, Tre, Tim, S2, tw0r, tw0i, C, C, h, 0, tscale, wkt2)
+        stages(img, inv, c1, c2, p1, p2, rbuf, mu, Z, S2, tw1r, tw1i, tw0r, tw0i, Tre, Tim, rinv, out,
+               rmax, rarg, rsum, rsq, geom, rtol)
+
+    return kt
 
 
 @functools.lru_cache(maxsize=None)
@@ -1086,6 +1112,7 @@ class TemplateMatcher:
             self._L = VL
         if not np.any(self._rinv):  # every channel of the template is flat: the surface is all 0
             self.method = "constant"
+        self._defer = bool(_shared)  # one-shot: see _prepare_fft
         if _shared:
             self._share_buffers()
         if self.method == "direct" and current_arch() != "cpu" and C * h * w > _MAX_ITEM_ITERATIONS:
@@ -1172,6 +1199,11 @@ class TemplateMatcher:
         wk = _workers(C * G1)
         wk2 = _workers(C * (N1 // L))
         S2 = self._scratch("t2", wk2, N0)
+        self._pending = None
+        if self._vec and self._defer and self._H * self._W >= _PIPELINE_MIN_PIXELS:
+            # one-shot (match_template): the template's transform runs in the frame's launch
+            self._pending = (timg, wk, wk2, 1.0 / (N0 * N1))
+            return
         if self._vec:  # one launch; the rows are transformed in place in Z
             with _fft.vector_codegen():
                 _template_kernel_v(N0, N1)(timg, self._mu, *Z, self._Tre, self._Tim, S2, *self._tw1, *self._tw0,
@@ -1363,14 +1395,19 @@ class TemplateMatcher:
         wk1 = _workers(P * ((H + L - 1) // L))
         wk2 = _workers(P * (N1 // L))
         wk3 = _workers(Tn * ((oh + L - 1) // L))
-        S2 = self._scratch("s2", wk2, N0)
+        pending, self._pending = self._pending, None
+        S2 = self._scratch("s2", max(wk2, pending[2] if pending else 0), N0)
         part = self._stats_args(partials)
-        kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None)
+        kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None, pending is not None)
+        geom = [Tn, H, W, h, w, nch, wk0, g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"], wk3, *part[4:]]
+        extra = ()
+        if pending is not None:  # the template's spectrum first, in the same launch
+            timg, wkt1, wkt2, tscale = pending
+            geom += [wkt1, wkt2]
+            extra = (timg, tscale)
         with _fft.vector_codegen():
-            geom = np.array([Tn, H, W, h, w, nch, wk0, g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"],
-                             wk3, *part[4:]], np.int32)
             kern(img, inv, *sums, self._mu, *Z, S2, *self._tw1, *self._tw0, self._Tre, self._Tim,
-                 self._rinv, out, *part[:4], geom, ZERO_VARIANCE_RTOL)
+                 self._rinv, out, *part[:4], np.array(geom, np.int32), ZERO_VARIANCE_RTOL, *extra)
 
     def stats(self, image, region=None):
         """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`).
