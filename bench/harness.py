@@ -877,12 +877,7 @@ def plot_run(run_doc, plot_dir):
             ax.set_ylabel(f"throughput ({krows[0]['unit']})")
             ax.set_title(f"{suite}: {kernel}", fontsize=10)
             ax.grid(True, which="both", alpha=0.3)
-            if len(lines) <= 6:
-                ax.legend(fontsize=7)
-            else:  # many lines (one per template and channel count): the legend goes below the axes,
-                # outside the layout (savefig's tight box takes it in)
-                leg = ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, frameon=False)
-                leg.set_in_layout(False)
+            ax.legend(fontsize=7)
         for ax in list(axes.flat)[len(kernels_order):]:
             ax.set_visible(False)
         if any(_is_stand_in(r) for r in rows):
@@ -891,7 +886,7 @@ def plot_run(run_doc, plot_dir):
         fig.tight_layout()
         plot_dir.mkdir(parents=True, exist_ok=True)
         path = plot_dir / f"{suite}.png"
-        fig.savefig(path, dpi=110, bbox_inches="tight")  # "tight" keeps legends drawn below the axes
+        fig.savefig(path, dpi=110)
         plt.close(fig)
         written.append(path)
     return written
