@@ -241,3 +241,22 @@ def test_backend_that_does_not_start_is_reported_not_fatal(tmp_path):
     assert [e["arch"] for e in run_doc["errors"]] == ["metal"] and "metal" in run_doc["errors"][0]["error"]
     harness.validate(json.loads(Path(paths["json"]).read_text()))
     assert os.path.getsize(paths["markdown"]) > 0
+
+
+def test_correlation_figure(tmp_path):
+    """The correlation suite draws its own figure (speed relative to OpenCV), which the harness
+    uses instead of its generic plot."""
+    import correlation
+
+    assert harness._suite_module("correlation").plot_records is correlation.plot_records
+    rows = []
+    for size in ("160x120", "320x240"):
+        for ch in (1, 3):
+            for t in (16, 32):
+                for kernel, batch in (("TemplateMatcher", None), ("TemplateMatcher", 8), ("match_template", None)):
+                    for impl, ms in (("taichi", 1.0), ("opencv", 2.0)):
+                        params = {"template": t, "channels": ch, **({"batch": batch} if batch else {})}
+                        rows.append({"kernel": kernel, "impl": impl, "size": size, "params": params,
+                                     "ms_per_item": ms, "arch": "cpu"})
+    path = correlation.plot_records(rows, tmp_path / "correlation.png", "title")
+    assert Path(path).stat().st_size > 10_000
