@@ -274,8 +274,8 @@ def test_large_frames_single_launch_path(rng, channels, dtype):
     np.testing.assert_array_equal(s, m.surface(img))
     # one-shot calls transform the template inside the frames' launch: the same numbers, on a
     # batch (the first launch group carries the template) and on one frame
-    np.testing.assert_array_equal(kernels.match_template(img, tpl), s)
-    np.testing.assert_array_equal(kernels.match_template(img[1], tpl), s[1])
+    np.testing.assert_array_equal(kernels.match_template(img, tpl, method="fft"), s)
+    np.testing.assert_array_equal(kernels.match_template(img[1], tpl, method="fft"), s[1])
     again = kernels.surface_stats(s, None if channels == 3 else (90, 30, 20, 20))
     np.testing.assert_array_equal(st.x, again.x)
     np.testing.assert_array_equal(st.y, again.y)
