@@ -835,36 +835,24 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_templat
         cols(Z, Tre, Tim, S2, tw0r, tw0i, T * C, C, H, oh, 1.0, wk2)
         rows_inv(Z, tw1r, tw1i, inv, rinv, out, T, oh, ow, owa, wk3, rmax, rarg, rsum, rsq, x0, x1)
 
-    if not with_template:
-        @ti.kernel
-        def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
-              c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
-              mu: arr1f, Z: _vec_arr(1), S2: _vec_arr(1),
-              tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f,
-              out: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
-              geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64):
-            stages(img, inv, c1, c2, p1, p2, rbuf, mu, Z, S2, tw1r, tw1i, tw0r, tw0i, Tre, Tim, rinv, out,
-                   rmax, rarg, rsum, rsq, geom, rtol)
-
-        return k
-
     t_rows = _rows_fwd_kernel_v(N0, N1, VL, "<f4").body
     t_cols = _cols_kernel_v(N0, N1, True, VL).body
 
     @ti.kernel
-    def kt(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
-           c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
-           mu: arr1f, Z: _vec_arr(1), S2: _vec_arr(1),
-           tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f,
-           out: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
-           geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64, timg: _planes_arg("<f4"), tscale: ti.f32):
-        h, w, wkt1, wkt2 = geom[3], geom[4], geom[18], geom[19]
-        t_rows(timg, mu, Z, tw1r, tw1i, 1, h, C, w, 0, 0, wkt1)  # Z is then overwritten by the frames
-        t_cols(Z, Tre, Tim, S2, tw0r, tw0i, C, C, h, 0, tscale, wkt2)
+    def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
+          c1: sums, c2: sums, p1: sums, p2: sums, rbuf: ti.types.ndarray(dtype=V32, ndim=2),
+          mu: arr1f, Z: _vec_arr(1), S2: _vec_arr(1),
+          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f,
+          out: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
+          geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64, timg: _planes_arg("<f4"), tscale: ti.f32):
+        if ti.static(with_template):
+            h, w, wkt1, wkt2 = geom[3], geom[4], geom[18], geom[19]
+            t_rows(timg, mu, Z, tw1r, tw1i, 1, h, C, w, 0, 0, wkt1)  # Z is then overwritten by the frames
+            t_cols(Z, Tre, Tim, S2, tw0r, tw0i, C, C, h, 0, tscale, wkt2)
         stages(img, inv, c1, c2, p1, p2, rbuf, mu, Z, S2, tw1r, tw1i, tw0r, tw0i, Tre, Tim, rinv, out,
                rmax, rarg, rsum, rsq, geom, rtol)
 
-    return kt
+    return k
 
 
 @functools.lru_cache(maxsize=None)
@@ -1400,7 +1388,9 @@ class TemplateMatcher:
         part = self._stats_args(partials)
         kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None, pending is not None)
         geom = [Tn, H, W, h, w, nch, wk0, g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"], wk3, *part[4:]]
-        extra = ()
+        if "notemplate" not in self._bufs:
+            self._bufs["notemplate"] = (_aligned_zeros((1, 1, 1, _LV), np.float32), 0.0)
+        extra = self._bufs["notemplate"]
         if pending is not None:  # the template's spectrum first, in the same launch
             timg, wkt1, wkt2, tscale = pending
             geom += [wkt1, wkt2]
