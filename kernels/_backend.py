@@ -36,6 +36,12 @@ __all__ = [
     "vulkan_is_software",
 ]
 
+#: Taichi 1.7.4 runs a CPU range-for of fewer than ~1024 iterations on one thread (measured here:
+#: 512 iterations of equal work used 1.00 cores, 1024 used 1.99). CPU kernels whose outer loop has
+#: fewer work items run ``items * spread >= CPU_SPREAD`` iterations instead, of which every
+#: ``spread``-th does an item and the rest nothing (``kernels/_ncc.py``, ``kernels/_feature.py``).
+CPU_SPREAD = 1024
+
 #: Arch names accepted by :func:`init` (``gpu`` = any GPU arch; ``auto`` = best available).
 ARCHS = ("cpu", "cuda", "vulkan", "metal", "gpu", "auto")
 _GPU_ARCHS = ("cuda", "metal", "vulkan")

@@ -21,7 +21,7 @@ import numpy as np
 import taichi as ti
 
 from . import _vib_core as core
-from ._backend import ensure_init
+from ._backend import CPU_SPREAD, ensure_init
 from ._iir import sosfilt_frames_zi
 from ._ref_vibration import FeatureResult, _check_feature_args, _maps_wanted, settling_frames, warmup_frames
 from ._validate import as_frames, check_frame_size, check_stream_dtype
@@ -104,7 +104,11 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                 box: ti.types.ndarray(dtype=ti.i32, ndim=2),  # (T, 4): x0, y0, -x1, -y1 (all min)
                 map_slot: ti.types.ndarray(dtype=ti.i32, ndim=1),  # (T,) map index or -1
                 map_f: ti.types.ndarray(dtype=ti.f32, ndim=1)):  # flat (M, 3, G, L): K, G, ratio
-        for gi in range(n_g):
+        spread = ti.max(1, CPU_SPREAD // n_g)  # small frames on every CPU thread (see CPU_SPREAD)
+        for task in range(n_g * spread):
+            if task % spread != 0:
+                continue
+            gi = task // spread
             lx = lane[gi, 0]
             ly = lane[gi, 1]
             ok = lane[gi, 2]

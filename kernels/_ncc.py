@@ -55,7 +55,7 @@ import numpy as np
 import taichi as ti
 
 from . import _fft
-from ._backend import current_arch, ensure_init
+from ._backend import CPU_SPREAD, current_arch, ensure_init
 from ._ref_correlation import (
     ZERO_VARIANCE_RTOL,
     SurfaceStats,
@@ -91,11 +91,9 @@ arr2d = ti.types.ndarray(dtype=ti.f64, ndim=2)
 arr3d = ti.types.ndarray(dtype=ti.f64, ndim=3)
 
 
-#: Taichi 1.7.4 runs a CPU range-for on one thread when it has fewer than ~1024 iterations
-#: (measured here: 512 iterations of equal work used 1.00 cores, 1024 used 1.99). The kernels
-#: below have a few dozen work items, so their outermost loop runs ``workers * spread`` >= this
-#: many iterations, of which every ``spread``-th does a worker's share and the rest nothing.
-_CPU_SPREAD = 1024
+#: The kernels below have a few dozen work items: their outermost loop runs ``workers * spread``
+#: >= this many iterations, of which every ``spread``-th does a worker's share (see CPU_SPREAD).
+_CPU_SPREAD = CPU_SPREAD
 
 
 def _workers(items):
