@@ -21,6 +21,7 @@ import glob
 import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import threading
@@ -180,8 +181,6 @@ def kernel_cache_path(base=None, sources=None):
     try:
         old = sorted(glob.glob(os.path.join(base, "vibrotrack-*")), key=os.path.getmtime, reverse=True)
         for stale in [d for d in old if d != path][3:]:
-            import shutil
-
             shutil.rmtree(stale, ignore_errors=True)
         os.makedirs(path, exist_ok=True)
         os.utime(path)

@@ -91,9 +91,24 @@ arr2d = ti.types.ndarray(dtype=ti.f64, ndim=2)
 arr3d = ti.types.ndarray(dtype=ti.f64, ndim=3)
 
 
-#: The kernels below have a few dozen work items: their outermost loop runs ``workers * spread``
-#: >= this many iterations, of which every ``spread``-th does a worker's share (see CPU_SPREAD).
-_CPU_SPREAD = CPU_SPREAD
+@ti.func
+def _spread(workers):
+    """Iterations per worker of the outermost loop of the CPU kernels below, which have a few dozen
+    work items: ``workers * spread >= CPU_SPREAD`` (see there), so that Taichi runs the loop on
+    every CPU thread."""
+    return ti.max(1, CPU_SPREAD // workers)
+
+
+@ti.func
+def _spread_task(task, spread, items):
+    """``(worker, first item)`` of iteration ``task`` of such a loop: every ``spread``-th
+    iteration is a worker's, whose items are ``first, first + workers, ...``; the others get
+    ``items`` (nothing to do)."""
+    wkr = task // spread
+    first = wkr
+    if task % spread != 0:
+        first = items
+    return wkr, first
 
 
 def _workers(items):
@@ -114,12 +129,9 @@ def _inv_std_kernel(img: ti.types.ndarray(ndim=4), inv: arr3f, c1: arr2d, c2: ar
     ow = W - w + 1
     n = ti.f64(h * w)
     items = T * C * nch
-    spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+    spread = _spread(workers)
     for task in range(workers * spread):
-        wkr = task // spread
-        it = wkr
-        if task % spread != 0:  # the other iterations do nothing
-            it = items
+        wkr, it = _spread_task(task, spread, items)
         while it < items:
             p = it // nch
             ch = it % nch
@@ -245,12 +257,9 @@ def _inv_std_kernel_x(s, integer, elem):
         q0 = w // _LV
         n_rg = (oh + _LV - 1) // _LV
         items = T * C * nch
-        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        spread = _spread(workers)
         for task in range(workers * spread):
-            wkr = task // spread
-            it = wkr
-            if task % spread != 0:  # the other iterations do nothing
-                it = items
+            wkr, it = _spread_task(task, spread, items)
             while it < items:
                 p = it // nch
                 ch = it % nch
@@ -608,12 +617,9 @@ def _rows_fwd_kernel_v(N0, N1, L, elem):
     def body(img: ti.template(), mu: ti.template(), Z: ti.template(), twr: ti.template(), twi: ti.template(), T, H, C, Wa, xb, Wb, workers):
         G = (H + L - 1) // L
         items = T * C * G
-        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        spread = _spread(workers)
         for task in range(workers * spread):
-            wkr = task // spread
-            it = wkr
-            if task % spread != 0:  # the other iterations do nothing
-                it = items
+            wkr, it = _spread_task(task, spread, items)
             while it < items:
                 p = it // G  # plane
                 rg = it % G
@@ -657,12 +663,9 @@ def _cols_kernel_v(N0, N1, template_mode, L):
     def body(Z: ti.template(), Tre: ti.template(), Tim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), P, C, Hsrc, oh, scale, workers):
         G = N1 // L
         items = P * G
-        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        spread = _spread(workers)
         for task in range(workers * spread):
-            wkr = task // spread
-            it = wkr
-            if task % spread != 0:  # the other iterations do nothing
-                it = items
+            wkr, it = _spread_task(task, spread, items)
             while it < items:
                 p = it // G
                 k0 = (it % G) * L
@@ -736,12 +739,9 @@ def _rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
         G = (oh + L - 1) // L
         items = T * G
         inv_c = 1.0 / C
-        spread = ti.max(1, _CPU_SPREAD // workers)  # see _CPU_SPREAD
+        spread = _spread(workers)
         for task in range(workers * spread):
-            wkr = task // spread
-            it = wkr
-            if task % spread != 0:  # the other iterations do nothing
-                it = items
+            wkr, it = _spread_task(task, spread, items)
             while it < items:
                 t = it // G
                 rg = it % G
@@ -801,6 +801,28 @@ def _rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
     return k
 
 
+@functools.lru_cache(maxsize=None)
+def _template_kernel_v(N0, N1):
+    """The template's spectrum on CPU (rows forward, then columns in template mode) as one launch;
+    ``.body`` for the one-launch kernel of one-shot calls."""
+    rows_fwd = _rows_fwd_kernel_v(N0, N1, VL, "<f4").body
+    cols = _cols_kernel_v(N0, N1, True, VL).body
+
+    @ti.func
+    def body(timg: ti.template(), mu: ti.template(), Z: ti.template(), Tre: ti.template(), Tim: ti.template(), S2: ti.template(), tw1r: ti.template(), tw1i: ti.template(), tw0r: ti.template(), tw0i: ti.template(), C, h, w, wk1, wk2, scale):
+        rows_fwd(timg, mu, Z, tw1r, tw1i, 1, h, C, w, 0, 0, wk1)
+        cols(Z, Tre, Tim, S2, tw0r, tw0i, C, C, h, 0, scale, wk2)
+
+    @ti.kernel
+    def k(timg: _planes_arg("<f4"), mu: arr1f, Z: _vec_arr(1), Tre: _vec_arr(3), Tim: _vec_arr(3), S2: _vec_arr(1),
+          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, C: ti.i32, h: ti.i32, w: ti.i32, wk1: ti.i32,
+          wk2: ti.i32, scale: ti.f32):
+        body(timg, mu, Z, Tre, Tim, S2, tw1r, tw1i, tw0r, tw0i, C, h, w, wk1, wk2, scale)
+
+    k.body = body
+    return k
+
+
 #: Frames from this size up run the CPU FFT path as one launch (each launch with an array argument costs
 #: ~100 us here; one fused kernel saved ~0.5 ms a 640x480 frame). It compiles once per geometry in ~10 s
 #: (then Taichi's offline cache keeps it), so small frames, where many geometries are common and
@@ -833,8 +855,7 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_templat
         cols(Z, Tre, Tim, S2, tw0r, tw0i, T * C, C, H, oh, 1.0, wk2)
         rows_inv(Z, tw1r, tw1i, inv, rinv, out, T, oh, ow, owa, wk3, rmax, rarg, rsum, rsq, x0, x1)
 
-    t_rows = _rows_fwd_kernel_v(N0, N1, VL, "<f4").body
-    t_cols = _cols_kernel_v(N0, N1, True, VL).body
+    template = _template_kernel_v(N0, N1).body
 
     @ti.kernel
     def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
@@ -845,28 +866,14 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_templat
           geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64, timg: _planes_arg("<f4"), tscale: ti.f32):
         if ti.static(with_template):
             h, w, wkt1, wkt2 = geom[3], geom[4], geom[18], geom[19]
-            t_rows(timg, mu, Z, tw1r, tw1i, 1, h, C, w, 0, 0, wkt1)  # Z is then overwritten by the frames
-            t_cols(Z, Tre, Tim, S2, tw0r, tw0i, C, C, h, 0, tscale, wkt2)
+            # Z is then overwritten by the frames
+            template(timg, mu, Z, Tre, Tim, S2, tw1r, tw1i, tw0r, tw0i, C, h, w, wkt1, wkt2, tscale)
         stages(img, inv, c1, c2, p1, p2, rbuf, mu, Z, S2, tw1r, tw1i, tw0r, tw0i, Tre, Tim, rinv, out,
                rmax, rarg, rsum, rsq, geom, rtol)
 
     return k
 
 
-@functools.lru_cache(maxsize=None)
-def _template_kernel_v(N0, N1):
-    """The template's spectrum on CPU (rows forward, then columns in template mode) as one launch."""
-    rows_fwd = _rows_fwd_kernel_v(N0, N1, VL, "<f4").body
-    cols = _cols_kernel_v(N0, N1, True, VL).body
-
-    @ti.kernel
-    def k(timg: _planes_arg("<f4"), mu: arr1f, Z: _vec_arr(1), Tre: _vec_arr(3), Tim: _vec_arr(3), S2: _vec_arr(1),
-          tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, C: ti.i32, h: ti.i32, w: ti.i32, wk1: ti.i32,
-          wk2: ti.i32, scale: ti.f32):
-        rows_fwd(timg, mu, Z, tw1r, tw1i, 1, h, C, w, 0, 0, wk1)
-        cols(Z, Tre, Tim, S2, tw0r, tw0i, C, C, h, 0, scale, wk2)
-
-    return k
 
 
 # --------------------------------------------------------------------------- statistics
