@@ -37,10 +37,12 @@ __all__ = [
     "vulkan_is_software",
 ]
 
-#: Taichi 1.7.4 runs a CPU range-for of fewer than ~1024 iterations on one thread (measured here:
-#: 512 iterations of equal work used 1.00 cores, 1024 used 1.99). CPU kernels whose outer loop has
-#: fewer work items run ``items * spread >= CPU_SPREAD`` iterations instead, of which every
-#: ``spread``-th does an item and the rest nothing (``kernels/_ncc.py``, ``kernels/_feature.py``).
+#: Taichi 1.7.4 cuts a CPU range-for whose bound is a runtime value into tasks of 512 iterations
+#: (its adaptive block size, ``codegen_cpu.cpp``), one task per thread at a time, so a loop of
+#: fewer iterations runs on one thread (measured here: 512 iterations of equal work used 1.00
+#: cores, 1024 used 1.99). CPU kernels whose outer loop has fewer work items run
+#: ``items * spread >= CPU_SPREAD`` iterations instead, of which every ``spread``-th does an item
+#: and the rest nothing (``kernels/_ncc.py``, ``kernels/_feature.py``).
 CPU_SPREAD = 1024
 
 #: Arch names accepted by :func:`init` (``gpu`` = any GPU arch; ``auto`` = best available).

@@ -40,8 +40,10 @@ module computes them with Taichi kernels:
     its stage-by-stage inverse back, the spectrum in digit-reversed order in between, which the
     template's spectrum shares);
   - the denominators take 8 columns per vector (prefix sums along the row);
-  - for frames of 256 x 256 and up the four passes run as one launch, in groups of at most ~4
-    planes (so that a group's spectrum stays near the caches).
+  - for frames of 256 x 256 and up the four passes run as one launch with one parallel loop
+    (its threads claim work items from atomic counters and wait for each other between passes:
+    :func:`_fft_pipeline_kernel_v`), in groups of at most ~4 planes (so that a group's spectrum
+    stays near the caches).
 
   Same contract and tests; ``TemplateMatcher`` picks the forms by arch.
 """
@@ -247,7 +249,8 @@ def _inv_std_kernel_x(s, integer, elem):
         return ti.Vector([ti.cast(u[l], ST) for l in ti.static(range(_LV))], ST)
 
     @ti.func
-    def body(img: ti.template(), inv: ti.template(), c1: ti.template(), c2: ti.template(), p1: ti.template(), p2: ti.template(), rbuf: ti.template(), T, H, W, C, h, w, nch, workers, rtol):
+    def item(img: ti.template(), inv: ti.template(), c1: ti.template(), c2: ti.template(), p1: ti.template(), p2: ti.template(), rbuf: ti.template(), H, W, h, w, nch, rtol, wkr, it):
+        # work item it: chunk it % nch of the output row groups of plane it // nch (scratch row wkr)
         oh = H - h + 1
         ow = W - w + 1
         n = ti.f64(h * w)
@@ -256,69 +259,72 @@ def _inv_std_kernel_x(s, integer, elem):
         ob_n = (ow + _LV - 1) // _LV  # output blocks
         q0 = w // _LV
         n_rg = (oh + _LV - 1) // _LV
+        p = it // nch
+        ch = it % nch
+        rg0 = ch * n_rg // nch
+        rg1 = (ch + 1) * n_rg // nch
+        for rg in range(rg0, rg1):
+            for i in ti.static(range(_LV)):
+                y = rg * _LV + i
+                if y < oh:
+                    for xb in range(wb):
+                        if y == rg0 * _LV:
+                            s1 = ti.Vector.zero(ST, _LV)
+                            s2 = ti.Vector.zero(ST, _LV)
+                            for r in range(h):
+                                v = row8(img, p, y + r, xb)
+                                s1 = s1 + v
+                                s2 = s2 + v * v
+                            c1[wkr, xb] = s1
+                            c2[wkr, xb] = s2
+                        else:
+                            a = row8(img, p, y + h - 1, xb)
+                            b = row8(img, p, y - 1, xb)
+                            c1[wkr, xb] = c1[wkr, xb] + (a - b)
+                            c2[wkr, xb] = c2[wkr, xb] + (a * a - b * b)
+                    carry1 = ti.cast(0, ST)
+                    carry2 = ti.cast(0, ST)
+                    for xb in range(wb):
+                        v1 = c1[wkr, xb]
+                        v2 = c2[wkr, xb]
+                        e1 = scan_excl(v1)
+                        e2 = scan_excl(v2)
+                        p1[wkr, xb] = e1 + carry1
+                        p2[wkr, xb] = e2 + carry2
+                        carry1 += e1[_LV - 1] + v1[_LV - 1]
+                        carry2 += e2[_LV - 1] + v2[_LV - 1]
+                    p1[wkr, wb] = ti.Vector.zero(ST, _LV) + carry1
+                    p2[wkr, wb] = ti.Vector.zero(ST, _LV) + carry2
+                    p1[wkr, wb + 1] = ti.Vector.zero(ST, _LV) + carry1
+                    p2[wkr, wb + 1] = ti.Vector.zero(ST, _LV) + carry2
+                    for ob in range(ob_n):
+                        q = ob + q0
+                        w1 = funnel(p1[wkr, q], p1[wkr, q + 1]) - p1[wkr, ob]
+                        w2 = funnel(p2[wkr, q], p2[wkr, q + 1]) - p2[wkr, ob]
+                        a1 = ti.Vector([ti.cast(w1[l], ti.f64) for l in ti.static(range(_LV))])
+                        a2 = ti.Vector([ti.cast(w2[l], ti.f64) for l in ti.static(range(_LV))])
+                        nvar = n * a2 - a1 * a1  # n times the variance sum
+                        ok = (nvar > rtol * n * a2) & (nvar > 0.0)
+                        var = nvar * rn
+                        vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
+                        rbuf[wkr, i * ob_n + ob] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
+            # transpose the group's 8 rows (lanes over x) into lanes over rows
+            for ob in range(ob_n):
+                rows = [rbuf[wkr, i * ob_n + ob] for i in ti.static(range(_LV))]
+                for j in ti.static(range(_LV)):
+                    x = ob * _LV + j
+                    if x < ow:
+                        inv[p, rg, x] = ti.Vector([rows[i][j] for i in ti.static(range(_LV))])
+
+    @ti.func
+    def body(img: ti.template(), inv: ti.template(), c1: ti.template(), c2: ti.template(), p1: ti.template(), p2: ti.template(), rbuf: ti.template(), T, H, W, C, h, w, nch, workers, rtol):
         items = T * C * nch
         spread = _spread(workers)
         for task in range(workers * spread):
             wkr, it = _spread_task(task, spread, items)
             while it < items:
-                p = it // nch
-                ch = it % nch
-                rg0 = ch * n_rg // nch
-                rg1 = (ch + 1) * n_rg // nch
-                for rg in range(rg0, rg1):
-                    for i in ti.static(range(_LV)):
-                        y = rg * _LV + i
-                        if y < oh:
-                            for xb in range(wb):
-                                if y == rg0 * _LV:
-                                    s1 = ti.Vector.zero(ST, _LV)
-                                    s2 = ti.Vector.zero(ST, _LV)
-                                    for r in range(h):
-                                        v = row8(img, p, y + r, xb)
-                                        s1 = s1 + v
-                                        s2 = s2 + v * v
-                                    c1[wkr, xb] = s1
-                                    c2[wkr, xb] = s2
-                                else:
-                                    a = row8(img, p, y + h - 1, xb)
-                                    b = row8(img, p, y - 1, xb)
-                                    c1[wkr, xb] = c1[wkr, xb] + (a - b)
-                                    c2[wkr, xb] = c2[wkr, xb] + (a * a - b * b)
-                            carry1 = ti.cast(0, ST)
-                            carry2 = ti.cast(0, ST)
-                            for xb in range(wb):
-                                v1 = c1[wkr, xb]
-                                v2 = c2[wkr, xb]
-                                e1 = scan_excl(v1)
-                                e2 = scan_excl(v2)
-                                p1[wkr, xb] = e1 + carry1
-                                p2[wkr, xb] = e2 + carry2
-                                carry1 += e1[_LV - 1] + v1[_LV - 1]
-                                carry2 += e2[_LV - 1] + v2[_LV - 1]
-                            p1[wkr, wb] = ti.Vector.zero(ST, _LV) + carry1
-                            p2[wkr, wb] = ti.Vector.zero(ST, _LV) + carry2
-                            p1[wkr, wb + 1] = ti.Vector.zero(ST, _LV) + carry1
-                            p2[wkr, wb + 1] = ti.Vector.zero(ST, _LV) + carry2
-                            for ob in range(ob_n):
-                                q = ob + q0
-                                w1 = funnel(p1[wkr, q], p1[wkr, q + 1]) - p1[wkr, ob]
-                                w2 = funnel(p2[wkr, q], p2[wkr, q + 1]) - p2[wkr, ob]
-                                a1 = ti.Vector([ti.cast(w1[l], ti.f64) for l in ti.static(range(_LV))])
-                                a2 = ti.Vector([ti.cast(w2[l], ti.f64) for l in ti.static(range(_LV))])
-                                nvar = n * a2 - a1 * a1  # n times the variance sum
-                                ok = (nvar > rtol * n * a2) & (nvar > 0.0)
-                                var = nvar * rn
-                                vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(_LV))])
-                                rbuf[wkr, i * ob_n + ob] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
-                    # transpose the group's 8 rows (lanes over x) into lanes over rows
-                    for ob in range(ob_n):
-                        rows = [rbuf[wkr, i * ob_n + ob] for i in ti.static(range(_LV))]
-                        for j in ti.static(range(_LV)):
-                            x = ob * _LV + j
-                            if x < ow:
-                                inv[p, rg, x] = ti.Vector([rows[i][j] for i in ti.static(range(_LV))])
+                item(img, inv, c1, c2, p1, p2, rbuf, H, W, h, w, nch, rtol, wkr, it)
                 it += workers
-
 
     @ti.kernel
     def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
@@ -329,7 +335,7 @@ def _inv_std_kernel_x(s, integer, elem):
           nch: ti.i32, workers: ti.i32, rtol: ti.f64):
         body(img, inv, c1, c2, p1, p2, rbuf, T, H, W, C, h, w, nch, workers, rtol)
 
-    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
+    k.item = item  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
@@ -614,6 +620,22 @@ def _rows_fwd_kernel_v(N0, N1, L, elem):
                 S[at + b * L + j] = ti.Vector([rows[l][j] for l in ti.static(range(L))])
 
     @ti.func
+    def item(img: ti.template(), mu: ti.template(), Z: ti.template(), twr: ti.template(), twi: ti.template(), H, C, Wa, xb, Wb, it):
+        G = (H + L - 1) // L
+        p = it // G  # plane
+        rg = it % G
+        y0 = rg * L
+        sb = (p * G0 + rg) * 2 * N1
+        m = mu[p % C]
+        load_half(img, Z, sb, p, y0, H, 0, (Wa + L - 1) // L, m)
+        load_half(img, Z, sb + N1, p, y0, H, xb // L, (Wb + L - 1) // L, m)
+        for x in range(Wa, N1):
+            Z[sb + x] = ti.Vector.zero(ti.f32, L)
+        for x in range(Wb, N1):
+            Z[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
+        run(Z, sb, twr, twi)  # the spectrum in _fft.inplace_order: the template's is too
+
+    @ti.func
     def body(img: ti.template(), mu: ti.template(), Z: ti.template(), twr: ti.template(), twi: ti.template(), T, H, C, Wa, xb, Wb, workers):
         G = (H + L - 1) // L
         items = T * C * G
@@ -621,20 +643,8 @@ def _rows_fwd_kernel_v(N0, N1, L, elem):
         for task in range(workers * spread):
             wkr, it = _spread_task(task, spread, items)
             while it < items:
-                p = it // G  # plane
-                rg = it % G
-                y0 = rg * L
-                sb = (p * G0 + rg) * 2 * N1
-                m = mu[p % C]
-                load_half(img, Z, sb, p, y0, H, 0, (Wa + L - 1) // L, m)
-                load_half(img, Z, sb + N1, p, y0, H, xb // L, (Wb + L - 1) // L, m)
-                for x in range(Wa, N1):
-                    Z[sb + x] = ti.Vector.zero(ti.f32, L)
-                for x in range(Wb, N1):
-                    Z[sb + N1 + x] = ti.Vector.zero(ti.f32, L)
-                run(Z, sb, twr, twi)  # the spectrum in _fft.inplace_order: the template's is too
+                item(img, mu, Z, twr, twi, H, C, Wa, xb, Wb, it)
                 it += workers
-
 
     @ti.kernel
     def k(img: _planes_arg(elem), mu: arr1f, Z: _vec_arr(1),
@@ -642,7 +652,8 @@ def _rows_fwd_kernel_v(N0, N1, L, elem):
           workers: ti.i32):
         body(img, mu, Z, twr, twi, T, H, C, Wa, xb, Wb, workers)
 
-    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
+    k.body = body
+    k.item = item  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
@@ -660,6 +671,51 @@ def _cols_kernel_v(N0, N1, template_mode, L):
         return [ti.Vector([cols[j][i] for j in ti.static(range(L))]) for i in ti.static(range(L))]
 
     @ti.func
+    def item(Z: ti.template(), Tre: ti.template(), Tim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), C, Hsrc, oh, scale, wkr, it):
+        G = N1 // L
+        p = it // G
+        k0 = (it % G) * L
+        sb = wkr * 2 * N0
+        c = p % C
+        for rg in range((Hsrc + L - 1) // L):
+            zb = (p * G0 + rg) * 2 * N1 + k0
+            re = load_block(Z, zb)
+            im = load_block(Z, zb + N1)
+            for i in ti.static(range(L)):
+                r = rg * L + i
+                if r < Hsrc:
+                    S[sb + r] = re[i]
+                    S[sb + N0 + r] = im[i]
+        for r in range(Hsrc, N0):
+            S[sb + r] = ti.Vector.zero(ti.f32, L)
+            S[sb + N0 + r] = ti.Vector.zero(ti.f32, L)
+        fwd(S, sb, twr, twi)
+        if ti.static(template_mode):
+            for r in range(N0):
+                a = S[sb + r] * scale
+                b = S[sb + N0 + r] * scale
+                Tre[c, k0 // L, r] = a
+                Tim[c, k0 // L, r] = b
+        else:
+            for r in range(N0):
+                a = S[sb + r]
+                b = S[sb + N0 + r]
+                u = Tre[c, k0 // L, r]
+                v = Tim[c, k0 // L, r]
+                # (a + ib) * (u - iv)
+                S[sb + r] = a * u + b * v
+                S[sb + N0 + r] = b * u - a * v
+            inv(S, sb, twr, twi)
+            for rg in range((oh + L - 1) // L):
+                # rows past N0 (tiny transforms only) are left as they are; rows_inv never reads them
+                rows_re = [S[sb + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
+                rows_im = [S[sb + N0 + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
+                zb = (p * G0 + rg) * 2 * N1 + k0
+                for j in ti.static(range(L)):
+                    Z[zb + j] = ti.Vector([rows_re[i][j] for i in ti.static(range(L))])
+                    Z[zb + N1 + j] = ti.Vector([rows_im[i][j] for i in ti.static(range(L))])
+
+    @ti.func
     def body(Z: ti.template(), Tre: ti.template(), Tim: ti.template(), S: ti.template(), twr: ti.template(), twi: ti.template(), P, C, Hsrc, oh, scale, workers):
         G = N1 // L
         items = P * G
@@ -667,49 +723,8 @@ def _cols_kernel_v(N0, N1, template_mode, L):
         for task in range(workers * spread):
             wkr, it = _spread_task(task, spread, items)
             while it < items:
-                p = it // G
-                k0 = (it % G) * L
-                sb = wkr * 2 * N0
-                c = p % C
-                for rg in range((Hsrc + L - 1) // L):
-                    zb = (p * G0 + rg) * 2 * N1 + k0
-                    re = load_block(Z, zb)
-                    im = load_block(Z, zb + N1)
-                    for i in ti.static(range(L)):
-                        r = rg * L + i
-                        if r < Hsrc:
-                            S[sb + r] = re[i]
-                            S[sb + N0 + r] = im[i]
-                for r in range(Hsrc, N0):
-                    S[sb + r] = ti.Vector.zero(ti.f32, L)
-                    S[sb + N0 + r] = ti.Vector.zero(ti.f32, L)
-                fwd(S, sb, twr, twi)
-                if ti.static(template_mode):
-                    for r in range(N0):
-                        a = S[sb + r] * scale
-                        b = S[sb + N0 + r] * scale
-                        Tre[c, k0 // L, r] = a
-                        Tim[c, k0 // L, r] = b
-                else:
-                    for r in range(N0):
-                        a = S[sb + r]
-                        b = S[sb + N0 + r]
-                        u = Tre[c, k0 // L, r]
-                        v = Tim[c, k0 // L, r]
-                        # (a + ib) * (u - iv)
-                        S[sb + r] = a * u + b * v
-                        S[sb + N0 + r] = b * u - a * v
-                    inv(S, sb, twr, twi)
-                    for rg in range((oh + L - 1) // L):
-                        # rows past N0 (tiny transforms only) are left as they are; rows_inv never reads them
-                        rows_re = [S[sb + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
-                        rows_im = [S[sb + N0 + ti.min(rg * L + i, N0 - 1)] for i in ti.static(range(L))]
-                        zb = (p * G0 + rg) * 2 * N1 + k0
-                        for j in ti.static(range(L)):
-                            Z[zb + j] = ti.Vector([rows_re[i][j] for i in ti.static(range(L))])
-                            Z[zb + N1 + j] = ti.Vector([rows_im[i][j] for i in ti.static(range(L))])
+                item(Z, Tre, Tim, S, twr, twi, C, Hsrc, oh, scale, wkr, it)
                 it += workers
-
 
     @ti.kernel
     def k(Z: _vec_arr(1), Tre: _vec_arr(3), Tim: _vec_arr(3), S: _vec_arr(1),
@@ -717,7 +732,8 @@ def _cols_kernel_v(N0, N1, template_mode, L):
           workers: ti.i32):
         body(Z, Tre, Tim, S, twr, twi, P, C, Hsrc, oh, scale, workers)
 
-    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
+    k.body = body
+    k.item = item  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
@@ -735,60 +751,64 @@ def _rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
     G0 = -(-N0 // L)  # row groups of a plane in Z
 
     @ti.func
+    def item(Z: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), oh, ow, owa, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1, it):
+        G = (oh + L - 1) // L
+        inv_c = 1.0 / C
+        t = it // G
+        rg = it % G
+        y0 = rg * L
+        for c in ti.static(range(C)):
+            run(Z, ((t * C + c) * G0 + rg) * 2 * N1, twr, twi)
+        vs = ti.Vector.zero(ti.f64, L)
+        vq = ti.Vector.zero(ti.f64, L)
+        vbest = ti.Vector.zero(ti.f32, L) - 3.0e38
+        varg = ti.Vector.zero(ti.i32, L) + x0
+        for x in range(ow):
+            acc = ti.Vector.zero(ti.f32, L)
+            for c in ti.static(range(C)):
+                sb = ((t * C + c) * G0 + rg) * 2 * N1
+                num = ti.Vector.zero(ti.f32, L)
+                if x < owa:
+                    num = Z[sb + x]
+                else:
+                    num = Z[sb + N1 + (x - owa)]
+                s = ti.math.clamp(num * inv[t * C + c, rg, x] * rinv[c], -1.0, 1.0) * inv_c
+                if ti.static(c == 0):
+                    acc = s
+                else:
+                    acc = acc + s
+            if ti.static(with_stats):
+                d = ti.Vector([ti.cast(acc[l], ti.f64) for l in ti.static(range(L))])
+                vs = vs + d
+                vq = vq + d * d
+                better = (acc > vbest) & (x >= x0) & (x < x1)
+                vbest = ti.select(better, acc, vbest)
+                varg = ti.select(better, x, varg)
+            if y0 + L <= oh:
+                for l in ti.static(range(L)):
+                    out[t, y0 + l, x] = acc[l]
+            else:
+                for l in ti.static(range(L)):
+                    if y0 + l < oh:
+                        out[t, y0 + l, x] = acc[l]
+        if ti.static(with_stats):
+            for l in ti.static(range(L)):
+                if y0 + l < oh:
+                    rmax[t, y0 + l] = vbest[l]
+                    rarg[t, y0 + l] = varg[l]
+                    rsum[t, y0 + l] = vs[l]
+                    rsq[t, y0 + l] = vq[l]
+
+    @ti.func
     def body(Z: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), T, oh, ow, owa, workers, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1):
         G = (oh + L - 1) // L
         items = T * G
-        inv_c = 1.0 / C
         spread = _spread(workers)
         for task in range(workers * spread):
             wkr, it = _spread_task(task, spread, items)
             while it < items:
-                t = it // G
-                rg = it % G
-                y0 = rg * L
-                for c in ti.static(range(C)):
-                    run(Z, ((t * C + c) * G0 + rg) * 2 * N1, twr, twi)
-                vs = ti.Vector.zero(ti.f64, L)
-                vq = ti.Vector.zero(ti.f64, L)
-                vbest = ti.Vector.zero(ti.f32, L) - 3.0e38
-                varg = ti.Vector.zero(ti.i32, L) + x0
-                for x in range(ow):
-                    acc = ti.Vector.zero(ti.f32, L)
-                    for c in ti.static(range(C)):
-                        sb = ((t * C + c) * G0 + rg) * 2 * N1
-                        num = ti.Vector.zero(ti.f32, L)
-                        if x < owa:
-                            num = Z[sb + x]
-                        else:
-                            num = Z[sb + N1 + (x - owa)]
-                        s = ti.math.clamp(num * inv[t * C + c, rg, x] * rinv[c], -1.0, 1.0) * inv_c
-                        if ti.static(c == 0):
-                            acc = s
-                        else:
-                            acc = acc + s
-                    if ti.static(with_stats):
-                        d = ti.Vector([ti.cast(acc[l], ti.f64) for l in ti.static(range(L))])
-                        vs = vs + d
-                        vq = vq + d * d
-                        better = (acc > vbest) & (x >= x0) & (x < x1)
-                        vbest = ti.select(better, acc, vbest)
-                        varg = ti.select(better, x, varg)
-                    if y0 + L <= oh:
-                        for l in ti.static(range(L)):
-                            out[t, y0 + l, x] = acc[l]
-                    else:
-                        for l in ti.static(range(L)):
-                            if y0 + l < oh:
-                                out[t, y0 + l, x] = acc[l]
-                if ti.static(with_stats):
-                    for l in ti.static(range(L)):
-                        if y0 + l < oh:
-                            rmax[t, y0 + l] = vbest[l]
-                            rarg[t, y0 + l] = varg[l]
-                            rsum[t, y0 + l] = vs[l]
-                            rsq[t, y0 + l] = vq[l]
+                item(Z, twr, twi, inv, rinv, out, oh, ow, owa, rmax, rarg, rsum, rsq, x0, x1, it)
                 it += workers
-
 
     @ti.kernel
     def k(Z: _vec_arr(1), twr: arr1f, twi: arr1f, inv: _vec_arr(3),
@@ -797,14 +817,14 @@ def _rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
           x0: ti.i32, x1: ti.i32):
         body(Z, twr, twi, inv, rinv, out, T, oh, ow, owa, workers, rmax, rarg, rsum, rsq, x0, x1)
 
-    k.body = body  # for the single-launch pipeline (_fft_pipeline_kernel_v)
+    k.item = item  # for the single-launch pipeline (_fft_pipeline_kernel_v)
     return k
 
 
 @functools.lru_cache(maxsize=None)
 def _template_kernel_v(N0, N1):
-    """The template's spectrum on CPU (rows forward, then columns in template mode) as one launch;
-    ``.body`` for the one-launch kernel of one-shot calls."""
+    """The template's spectrum on CPU (rows forward, then columns in template mode) as one launch
+    (:class:`TemplateMatcher`'s constructor; a one-shot call does it in the frame's launch)."""
     rows_fwd = _rows_fwd_kernel_v(N0, N1, VL, "<f4").body
     cols = _cols_kernel_v(N0, N1, True, VL).body
 
@@ -819,43 +839,77 @@ def _template_kernel_v(N0, N1):
           wk2: ti.i32, scale: ti.f32):
         body(timg, mu, Z, Tre, Tim, S2, tw1r, tw1i, tw0r, tw0i, C, h, w, wk1, wk2, scale)
 
-    k.body = body
     return k
 
 
-#: Frames from this size up run the CPU FFT path as one launch (each launch with an array argument costs
-#: ~100 us here; one fused kernel saved ~0.5 ms a 640x480 frame). It compiles once per geometry in ~10 s
-#: (then Taichi's offline cache keeps it), so small frames, where many geometries are common and
-#: the work is short, keep the separately compiled kernels.
+#: Frames from this size up run the CPU FFT path as one launch (:func:`_fft_pipeline_kernel_v`). It
+#: compiles once per geometry in ~10 s (then Taichi's offline cache keeps it), so small frames,
+#: where many geometries are common and the work is short, keep the separately compiled kernels.
 _PIPELINE_MIN_PIXELS = 256 * 256
+
+#: Iterations per task of a Taichi 1.7.4 CPU range-for with a runtime bound (see ``CPU_SPREAD``).
+_CPU_TASK = 512
+#: Participants of the one-launch kernel; None: one per CPU thread (tests set more).
+_PIPELINE_WORKERS = None
+#: ``geom`` of the one-launch kernel: parameters in ``[0, _GEOM_CTR)``, then per stage a claim
+#: counter (``_GEOM_CTR + s``) and a done counter (``_GEOM_CTR + _STAGES + s``).
+_GEOM_CTR = 16
+_STAGES = 8
+_GEOM_LEN = _GEOM_CTR + 2 * _STAGES
+
+
+@ti.func
+def _claim(ctr: ti.template(), s: ti.template()):
+    """The next work item of stage ``s`` (counters in ``ctr``; see _fft_pipeline_kernel_v)."""
+    return ti.atomic_add(ctr[_GEOM_CTR + s], 1)
+
+
+@ti.func
+def _done(ctr: ti.template(), s: ti.template()):
+    ti.atomic_add(ctr[_GEOM_CTR + _STAGES + s], 1)
+
+
+@ti.func
+def _wait(ctr: ti.template(), s: ti.template(), n):
+    """Until all ``n`` items of stage ``s`` are done (an atomic read: it cannot be hoisted)."""
+    while ti.atomic_add(ctr[_GEOM_CTR + _STAGES + s], 0) < n:
+        pass
 
 
 @functools.lru_cache(maxsize=None)
-def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template=False):
-    """The four CPU FFT-path kernels (denominators, rows forward, columns, rows inverse) as one
-    launch: each launch that takes an array costs ~100 us here, whatever else it does.
-    ``with_template``: the template's spectrum first, in the same launch (one-shot
-    :func:`match_template`; ``timg``, ``tscale`` and ``geom[18:20]`` describe it)."""
-    inv_std = _inv_std_kernel_x(s, integer, elem).body
-    rows_fwd = _rows_fwd_kernel_v(N0, N1, VL, elem).body
-    cols = _cols_kernel_v(N0, N1, False, VL).body
-    rows_inv = _rows_inv_kernel_v(N0, N1, VL, C, with_stats).body
+def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template=False, serial=False):
+    """The CPU FFT path (denominators, rows forward, columns, rows inverse) as one launch with one
+    parallel loop. Each parallel loop costs ~75-250 us here (Taichi's thread pool wakes its
+    threads and the caller waits on a condition variable; on this VM a sleeping vCPU is slow to
+    wake), more than a stage's work for one 640x480 frame, so the stages run inside one loop:
+
+    * the loop has ``workers`` participants (one per CPU thread; iteration ``wkr * _CPU_TASK``,
+      so each is a task of its own), each with its scratch row ``wkr``;
+    * a participant claims the items of a stage one at a time from an atomic counter in
+      ``geom``, counts each one done, and before a stage that reads another's results waits
+      until all of that stage's items are done.
+
+    A participant waits only for items that another running participant has claimed, so the
+    launch finishes whichever threads run and in whatever order (one thread alone does all the
+    work), and a thread that starts late takes a share of what is left instead of holding up a
+    fixed half. A waiting participant spins (Taichi kernels cannot sleep): on a machine with more
+    busy threads than cores a wait can last until the OS runs the participant it waits for.
+    Stages: the denominators (independent: no wait), rows forward, columns (after
+    the rows), rows inverse (after the columns and the denominators). ``with_template``: the
+    template's spectrum first, rows then columns (one-shot :func:`match_template`; ``timg`` and
+    ``tscale`` describe it), which the frame's stages wait for. ``serial``: one participant,
+    the loop in the calling thread (``cpu_max_num_threads=1``: no thread pool at all)."""
+    L = VL
+    den = _inv_std_kernel_x(s, integer, elem).item
+    rows_fwd = _rows_fwd_kernel_v(N0, N1, L, elem).item
+    cols = _cols_kernel_v(N0, N1, False, L).item
+    rows_inv = _rows_inv_kernel_v(N0, N1, L, C, with_stats).item
+    t_rows = _rows_fwd_kernel_v(N0, N1, L, "<f4").item
+    t_cols = _cols_kernel_v(N0, N1, True, L).item
     VS = ti.types.vector(_LV, ti.u32 if integer else ti.f64)
     V32 = ti.types.vector(_LV, ti.f32)
     sums = ti.types.ndarray(dtype=VS, ndim=2)
-
-    @ti.func
-    def stages(img: ti.template(), inv: ti.template(), c1: ti.template(), c2: ti.template(), p1: ti.template(), p2: ti.template(), rbuf: ti.template(), mu: ti.template(), Z: ti.template(), S2: ti.template(), tw1r: ti.template(), tw1i: ti.template(), tw0r: ti.template(), tw0i: ti.template(), Tre: ti.template(), Tim: ti.template(), rinv: ti.template(), out: ti.template(), rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), geom: ti.template(), rtol):
-        # the integer parameters come in one array: Taichi's Python side costs ~7 us per argument
-        T, H, W, h, w, nch, wk0 = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5], geom[6]
-        Wa, xb, Wb, wk1, oh, wk2 = geom[7], geom[8], geom[9], geom[10], geom[11], geom[12]
-        ow, owa, wk3, x0, x1 = geom[13], geom[14], geom[15], geom[16], geom[17]
-        inv_std(img, inv, c1, c2, p1, p2, rbuf, T, H, W, C, h, w, nch, wk0, rtol)
-        rows_fwd(img, mu, Z, tw1r, tw1i, T, H, C, Wa, xb, Wb, wk1)
-        cols(Z, Tre, Tim, S2, tw0r, tw0i, T * C, C, H, oh, 1.0, wk2)
-        rows_inv(Z, tw1r, tw1i, inv, rinv, out, T, oh, ow, owa, wk3, rmax, rarg, rsum, rsq, x0, x1)
-
-    template = _template_kernel_v(N0, N1).body
+    T_ROWS, T_COLS, DEN, ROWS, COLS, INV = range(6)
 
     @ti.kernel
     def k(img: _planes_arg(elem), inv: ti.types.ndarray(dtype=V32, ndim=3),
@@ -864,16 +918,62 @@ def _fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_templat
           tw1r: arr1f, tw1i: arr1f, tw0r: arr1f, tw0i: arr1f, Tre: _vec_arr(3), Tim: _vec_arr(3), rinv: arr1f,
           out: arr3f, rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
           geom: ti.types.ndarray(dtype=ti.i32, ndim=1), rtol: ti.f64, timg: _planes_arg("<f4"), tscale: ti.f32):
-        if ti.static(with_template):
-            h, w, wkt1, wkt2 = geom[3], geom[4], geom[18], geom[19]
-            # Z is then overwritten by the frames
-            template(timg, mu, Z, Tre, Tim, S2, tw1r, tw1i, tw0r, tw0i, C, h, w, wkt1, wkt2, tscale)
-        stages(img, inv, c1, c2, p1, p2, rbuf, mu, Z, S2, tw1r, tw1i, tw0r, tw0i, Tre, Tim, rinv, out,
-               rmax, rarg, rsum, rsq, geom, rtol)
+        for i in ti.static(range(_GEOM_CTR, _GEOM_LEN)):  # a serial task before the loop
+            geom[i] = 0
+        # the integer parameters come in one array: Taichi's Python side costs ~5-10 us per argument
+        T, H, W, h, w, nch, workers = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5], geom[6]
+        Wa, xb, Wb, oh, ow, owa, x0, x1 = geom[7], geom[8], geom[9], geom[10], geom[11], geom[12], geom[13], geom[14]
+        P = T * C
+        n_den = P * nch
+        n_rows = P * ((H + L - 1) // L)
+        n_cols = P * (N1 // L)
+        n_inv = T * ((oh + L - 1) // L)
+        n_trows = C * ((h + L - 1) // L)
+        n_tcols = C * (N1 // L)
+        if ti.static(serial):
+            ti.loop_config(serialize=True)
+        for task in range(workers * _CPU_TASK):
+            if task % _CPU_TASK == 0:
+                wkr = task // _CPU_TASK
+                if ti.static(with_template):
+                    it = _claim(geom, T_ROWS)
+                    while it < n_trows:
+                        t_rows(timg, mu, Z, tw1r, tw1i, h, C, w, 0, 0, it)
+                        _done(geom, T_ROWS)
+                        it = _claim(geom, T_ROWS)
+                it = _claim(geom, DEN)
+                while it < n_den:
+                    den(img, inv, c1, c2, p1, p2, rbuf, H, W, h, w, nch, rtol, wkr, it)
+                    _done(geom, DEN)
+                    it = _claim(geom, DEN)
+                if ti.static(with_template):
+                    _wait(geom, T_ROWS, n_trows)
+                    it = _claim(geom, T_COLS)
+                    while it < n_tcols:
+                        t_cols(Z, Tre, Tim, S2, tw0r, tw0i, C, h, 0, tscale, wkr, it)
+                        _done(geom, T_COLS)
+                        it = _claim(geom, T_COLS)
+                    _wait(geom, T_COLS, n_tcols)  # Z is then overwritten by the frames
+                it = _claim(geom, ROWS)
+                while it < n_rows:
+                    rows_fwd(img, mu, Z, tw1r, tw1i, H, C, Wa, xb, Wb, it)
+                    _done(geom, ROWS)
+                    it = _claim(geom, ROWS)
+                _wait(geom, ROWS, n_rows)
+                it = _claim(geom, COLS)
+                while it < n_cols:
+                    cols(Z, Tre, Tim, S2, tw0r, tw0i, C, H, oh, 1.0, wkr, it)
+                    _done(geom, COLS)
+                    it = _claim(geom, COLS)
+                _wait(geom, COLS, n_cols)
+                _wait(geom, DEN, n_den)
+                it = _claim(geom, INV)
+                while it < n_inv:
+                    rows_inv(Z, tw1r, tw1i, inv, rinv, out, oh, ow, owa, rmax, rarg, rsum, rsq, x0, x1, it)
+                    _done(geom, INV)
+                    it = _claim(geom, INV)
 
     return k
-
-
 
 
 # --------------------------------------------------------------------------- statistics
@@ -1189,14 +1289,14 @@ class TemplateMatcher:
             timg = self._planes(timg, keep=False)
         L = self._L
         G1 = (h + L - 1) // L
-        wk = _workers(C * G1)
-        wk2 = _workers(C * (N1 // L))
-        S2 = self._scratch("t2", wk2, N0)
         self._pending = None
         if self._vec and self._defer and self._H * self._W >= _PIPELINE_MIN_PIXELS:
             # one-shot (match_template): the template's transform runs in the frame's launch
-            self._pending = (timg, wk, wk2, 1.0 / (N0 * N1))
+            self._pending = (timg, 1.0 / (N0 * N1))
             return
+        wk = _workers(C * G1)
+        wk2 = _workers(C * (N1 // L))
+        S2 = self._scratch("t2", wk2, N0)
         if self._vec:  # one launch; the rows are transformed in place in Z
             with _fft.vector_codegen():
                 _template_kernel_v(N0, N1)(timg, self._mu, *Z, self._Tre, self._Tim, S2, *self._tw1, *self._tw0,
@@ -1279,10 +1379,11 @@ class TemplateMatcher:
                 out[t0:t1] = res
         return out if batched else out[0]
 
-    def _inv_std(self, frames, Tn, planes=None, launch=True):
+    def _inv_std(self, frames, Tn, planes=None, launch=True, workers=None):
         """Denominators ``1 / sqrt(window variance sum)`` of ``Tn`` frames ``(Tn, H, W, C)``; on CPU
         with the FFT path from ``planes`` (``_planes``) in the row-group layout, and with
-        ``launch=False`` only its buffers and variant are returned (for the single-launch kernel)."""
+        ``launch=False`` only its buffers (``workers`` scratch rows), chunks per plane and variant
+        are returned (for the single-launch kernel)."""
         H, W, C, h, w = self._H, self._W, self._C, self._h, self._w
         oh, ow = self.surface_shape
         P = Tn * C
@@ -1302,12 +1403,13 @@ class TemplateMatcher:
             _col_sums_kernel(frames, c1, c2, Tn, H, W, C, h, rows)
             _row_sums_kernel(c1, c2, inv, P, oh, ow, w, cols, float(h * w), ZERO_VARIANCE_RTOL)
             return inv
-        # chunks per plane: ~4 per CPU thread, so that a thread that starts late or stalls (a vCPU
-        # here can take ~1 ms to wake) holds up a small share; each chunk restarts the column sums
-        # (h rows of reads, ~10% of a chunk's work at 640x480)
+        # chunks per plane; each restarts the column sums (h rows of reads). The one-launch kernel
+        # claims them one at a time beside the other stages' items, so 2 per CPU thread balance
+        # the load there.
         threads = ti.lang.impl.current_cfg().cpu_max_num_threads
-        nch = max(1, min(-(-oh // 8), -(-4 * threads // P)))
-        wk = _workers(P * nch)
+        per = 4 if launch else 2
+        nch = max(1, min(-(-oh // 8), -(-per * threads // P)))
+        wk = _workers(P * nch) if workers is None else workers
         if vec:
             wb = -(-W // _LV)
             integer = frames.dtype == np.uint8 and h * w * 255 * 255 < 2**32
@@ -1321,7 +1423,7 @@ class TemplateMatcher:
             c1, c2, p1, p2, rbuf = self._bufs[key]
             variant = (w % _LV, integer, frames.dtype.str)
             if not launch:  # the arguments of the single-launch pipeline
-                return inv, (c1, c2, p1, p2, rbuf), (nch, wk), variant
+                return inv, (c1, c2, p1, p2, rbuf), nch, variant
             with _fft.vector_codegen():
                 _inv_std_kernel_x(*variant)(planes, inv, c1, c2, p1, p2, rbuf, Tn, H, W, C, h, w, nch, wk,
                                             ZERO_VARIANCE_RTOL)
@@ -1382,27 +1484,25 @@ class TemplateMatcher:
         C, H, W, h, w = self._C, self._H, self._W, self._h, self._w
         oh, ow = self.surface_shape
         g = self._g
-        N0, N1, P, L = g["N0"], g["N1"], Tn * C, self._L
-        inv, sums, (nch, wk0), variant = self._inv_std(frames, Tn, img, launch=False)
+        N0, N1, P = g["N0"], g["N1"], Tn * C
+        threads = ti.lang.impl.current_cfg().cpu_max_num_threads
+        workers = _PIPELINE_WORKERS or threads  # participants (scratch rows)
+        inv, sums, nch, variant = self._inv_std(frames, Tn, img, launch=False, workers=workers)
         Z = self._spectrum_bufs(P)
-        wk1 = _workers(P * ((H + L - 1) // L))
-        wk2 = _workers(P * (N1 // L))
-        wk3 = _workers(Tn * ((oh + L - 1) // L))
         pending, self._pending = self._pending, None
-        S2 = self._scratch("s2", max(wk2, pending[2] if pending else 0), N0)
+        S2 = self._scratch("s2", workers, N0)
         part = self._stats_args(partials)
-        kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None, pending is not None)
-        geom = [Tn, H, W, h, w, nch, wk0, g["Wa"], g["xb"], g["Wb"], wk1, oh, wk2, ow, g["owa"], wk3, *part[4:]]
+        kern = _fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None, pending is not None, threads == 1)
+        geom = np.zeros(_GEOM_LEN, np.int32)
+        geom[:15] = (Tn, H, W, h, w, nch, workers, g["Wa"], g["xb"], g["Wb"], oh, ow, g["owa"], *part[4:])
         if "notemplate" not in self._bufs:
             self._bufs["notemplate"] = (_aligned_zeros((1, 1, 1, _LV), np.float32), 0.0)
         extra = self._bufs["notemplate"]
         if pending is not None:  # the template's spectrum first, in the same launch
-            timg, wkt1, wkt2, tscale = pending
-            geom += [wkt1, wkt2]
-            extra = (timg, tscale)
+            extra = pending
         with _fft.vector_codegen():
             kern(img, inv, *sums, self._mu, *Z, S2, *self._tw1, *self._tw0, self._Tre, self._Tim,
-                 self._rinv, out, *part[:4], np.array(geom, np.int32), ZERO_VARIANCE_RTOL, *extra)
+                 self._rinv, out, *part[:4], geom, ZERO_VARIANCE_RTOL, *extra)
 
     def stats(self, image, region=None):
         """``(surface, SurfaceStats)`` for one image or a batch (see :func:`surface_stats`).

@@ -4,6 +4,10 @@ Image sizes are chosen so that few FFT sizes are compiled (the direct path takes
 at run time: one kernel per dtype).
 """
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -282,6 +286,62 @@ def test_large_frames_single_launch_path(rng, channels, dtype):
     np.testing.assert_array_equal(st.max, again.max)
     np.testing.assert_allclose(st.std, again.std, rtol=0, atol=1e-12)
     assert (st.x[1], st.y[1]) == (100, 40)
+
+
+def _one_launch_case(rng):
+    """A gray batch, a colour frame and their templates for the one-launch kernel (>= 256x256)."""
+    gray = _image(rng, np.uint8, (3, 256, 272))
+    rgb = _image(rng, np.uint8, (256, 272, 3))
+    return gray, gray[1, 40:73, 100:141].copy(), rgb, rgb[30:62, 50:98].copy()
+
+
+def _one_launch_results(gray, tg, rgb, tc):
+    m = kernels.TemplateMatcher(tg, gray.shape[1:], method="fft")
+    s, st = m.stats(gray, (90, 30, 20, 20))
+    return [s, st.x, st.y, st.max, m.surface(gray[0]), kernels.match_template(gray[2], tg, method="fft"),
+            kernels.match_template(rgb, tc, method="fft"),
+            kernels.TemplateMatcher(tc, rgb.shape, method="fft").surface(rgb)]
+
+
+def test_single_launch_participants(rng, monkeypatch, arch):
+    # the one-launch kernel's participants claim work items from shared counters and wait only for
+    # items another participant claimed: more participants than threads (those past the threads
+    # run after the others and find every item taken) give the same numbers, bit for bit
+    if arch != "cpu":
+        pytest.skip("the CPU one-launch kernel")
+    case = _one_launch_case(rng)
+    want = _one_launch_results(*case)
+    for workers in (1, 5):
+        monkeypatch.setattr(_ncc, "_PIPELINE_WORKERS", workers)
+        for a, b in zip(_one_launch_results(*case), want):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_single_launch_one_thread(rng, tmp_path, arch):
+    # with cpu_max_num_threads=1 the one-launch kernel runs serially in the calling thread (another
+    # compiled form, so another process): the same results as with the thread pool, to float32
+    # rounding (LLVM compiles the serial loop's arithmetic a little differently: ~1 ulp)
+    if arch != "cpu":
+        pytest.skip("the CPU one-launch kernel")
+    case = _one_launch_case(rng)
+    np.savez(tmp_path / "case.npz", *case)
+    code = (
+        "import sys, numpy as np\n"
+        "sys.path.insert(0, sys.argv[1])\n"
+        "from vibrotrack import kernels\n"
+        "from test_ncc import _one_launch_results\n"
+        "kernels.init('cpu', cpu_max_num_threads=1)\n"
+        "z = np.load(sys.argv[2])\n"
+        "np.savez(sys.argv[3], *_one_launch_results(*[z[f'arr_{i}'] for i in range(4)]))\n"
+    )
+    subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent), str(tmp_path / "case.npz"),
+                    str(tmp_path / "out.npz")], check=True, capture_output=True, timeout=600)
+    got = np.load(tmp_path / "out.npz")
+    for i, b in enumerate(_one_launch_results(*case)):
+        if b.dtype.kind == "f":
+            np.testing.assert_allclose(got[f"arr_{i}"], b, rtol=0, atol=1e-6)
+        else:
+            np.testing.assert_array_equal(got[f"arr_{i}"], b)
 
 
 def test_fft_geometry_split():
