@@ -58,6 +58,9 @@ def run_suite(quick=False, sizes=None, templates=None, repeats=None):
     shapes = square_sizes(sizes, [(120, 160)] if quick else SIZES)
     templates = templates or ([16, 32] if quick else TEMPLATES)
     repeats = repeats or (5 if quick else 7)  # >= 5 timed runs: the method (bench/README.md, schema.json)
+    # and >= 0.5 s of timed calls: single frames take 1-30 ms, and this machine's slow spells last
+    # ~0.1 s, which can hold a whole median of 7 short calls (ours and OpenCV's alike)
+    min_time = 0.0 if quick else 0.5
     rng = np.random.default_rng(0)
     out = []
     for H, W in shapes:
@@ -84,26 +87,26 @@ def run_suite(quick=False, sizes=None, templates=None, repeats=None):
                                       pixels=H * W, source=source))
 
                 if kernel_wanted("TemplateMatcher"):
-                    rec("TemplateMatcher", "taichi", time_call(lambda: matcher.surface(img), repeats=repeats),
+                    rec("TemplateMatcher", "taichi", time_call(lambda: matcher.surface(img), repeats=repeats, min_time=min_time),
                         1, params, kernels.TemplateMatcher)
                     if not quick:
-                        rec("TemplateMatcher", "taichi", time_call(lambda: matcher.surface(batch), repeats=repeats),
+                        rec("TemplateMatcher", "taichi", time_call(lambda: matcher.surface(batch), repeats=repeats, min_time=min_time),
                             BATCH, pbatch, kernels.TemplateMatcher)
                 if kernel_wanted("match_template"):
                     rec("match_template", "taichi", time_call(lambda: kernels.match_template(img, tpl),
-                                                              repeats=repeats), 1, params, kernels.match_template)
+                                                              repeats=repeats, min_time=min_time), 1, params, kernels.match_template)
                 if references_wanted():
-                    cv = time_call(ref_fn, repeats=repeats, sync=False)
+                    cv = time_call(ref_fn, repeats=repeats, min_time=min_time, sync=False)
                     # one measurement, recorded beside each of our kernels (the same work per frame)
                     rec("match_template", "opencv", cv, 1, params, ref_src)
                     rec("TemplateMatcher", "opencv", cv, 1, params, ref_src)
                     if not quick:
                         ref_one = _cv2_gray if channels == 1 else _cv2_rgb_mean
-                        cvb = time_call(lambda: [ref_one(f, tpl) for f in batch], repeats=repeats, sync=False)
+                        cvb = time_call(lambda: [ref_one(f, tpl) for f in batch], repeats=repeats, min_time=min_time, sync=False)
                         rec("TemplateMatcher", "opencv", cvb, BATCH, pbatch, ref_src)
                     if channels == 3 and not quick:
                         pooled = time_call(lambda: cv2.matchTemplate(img, tpl, cv2.TM_CCOEFF_NORMED),
-                                           repeats=repeats, sync=False)
+                                           repeats=repeats, min_time=min_time, sync=False)
                         rec("match_template", "opencv-pooled", pooled, 1,
                             {**params, "note": "OpenCV's own 3-channel score (pooled, not the channel mean)"},
                             cv2.matchTemplate)
@@ -206,7 +209,8 @@ def main(argv=None):
     arch = kernels.init(args.arch)
     sizes = None if args.sizes is None else [s.strip() for s in args.sizes.split(",") if s.strip()]
     results = run_suite(quick=args.quick, sizes=sizes)
-    notes = ["ms per frame, medians of >= 5 runs after one warm-up; OpenCV measured in the same run",
+    notes = ["ms per frame, medians of >= 7 runs and >= 0.5 s of timed calls after one warm-up; "
+             "OpenCV measured in the same run",
              "RGB OpenCV = mean of three per-channel cv2.matchTemplate calls (SPEC 2.1); "
              "'opencv-pooled' = one 3-channel call"]
     out = args.out or Path(__file__).resolve().parent / "results" / f"{SUITE}-{arch}.json"
