@@ -1189,6 +1189,27 @@ class TemplateMatcher:
         if method == "auto" and current_arch() != "cpu" and C * h * w > _MAX_ITEM_ITERATIONS:
             self.method = "fft"
 
+        self._method = self.method  # the numerator path, kept while a flat template makes it "constant"
+        self._bufs = {}
+        self._L = _lanes()
+        self._vec = current_arch() == "cpu"  # vector-scratch FFT kernels (see _fft.vector_codegen)
+        if self._vec:
+            self._L = VL
+        self._defer = bool(_shared)  # one-shot: see _prepare_fft
+        if _shared:
+            self._share_buffers()
+        self._template_stats()
+        if self.method == "direct" and current_arch() != "cpu" and C * h * w > _MAX_ITEM_ITERATIONS:
+            raise ValueError(
+                f"method='direct' with a {h}x{w}x{C} template needs {C * h * w} loop iterations per work "
+                f"item, more than the {current_arch()} backend runs reliably here (Mesa lavapipe stops "
+                f"shader loops after ~65k iterations); use method='fft' or 'auto'")
+        if self.method == "fft":
+            self._prepare_fft()
+
+    def _template_stats(self):
+        """The template's zero-mean channels, their means and inverse norms, and ``.method``."""
+        h, w, C = self._h, self._w, self._C
         t64 = self.template.astype(np.float64).reshape(h, w, C)
         means = t64.mean(axis=(0, 1))
         zero = t64 - means
@@ -1198,23 +1219,35 @@ class TemplateMatcher:
         self._rinv = np.where(ok, 1.0 / np.sqrt(np.where(ok, var, 1.0)), 0.0).astype(np.float32)
         self._mu = means.astype(np.float32)
         self._tz = np.ascontiguousarray(zero.transpose(2, 0, 1), dtype=np.float32)  # (C, h, w)
-        self._bufs = {}
-        self._L = _lanes()
-        self._vec = current_arch() == "cpu"  # vector-scratch FFT kernels (see _fft.vector_codegen)
-        if self._vec:
-            self._L = VL
-        if not np.any(self._rinv):  # every channel of the template is flat: the surface is all 0
-            self.method = "constant"
-        self._defer = bool(_shared)  # one-shot: see _prepare_fft
-        if _shared:
-            self._share_buffers()
-        if self.method == "direct" and current_arch() != "cpu" and C * h * w > _MAX_ITEM_ITERATIONS:
-            raise ValueError(
-                f"method='direct' with a {h}x{w}x{C} template needs {C * h * w} loop iterations per work "
-                f"item, more than the {current_arch()} backend runs reliably here (Mesa lavapipe stops "
-                f"shader loops after ~65k iterations); use method='fft' or 'auto'")
+        # every channel of the template flat: the surface is all 0
+        self.method = self._method if np.any(self._rinv) else "constant"
+
+    def set_template(self, template):
+        """Replace the template by another of the same shape, keeping the work buffers.
+
+        For a tracker that updates its template: the same surfaces as a new
+        ``TemplateMatcher(template, image_shape, method=...)`` without allocating its buffers
+        again; on the CPU backend with frames of 256 x 256 and up, the new template's transform
+        runs inside the next surface's launch (as in a one-shot :func:`match_template`).
+
+        Parameters
+        ----------
+        template : ndarray, shape (h, w) or (h, w, 3)
+            The shape and channel count of the current template; uint8, uint16 or float32, finite.
+        """
+        check_template(template)
+        if template.shape != self.template.shape:
+            raise ValueError(f"template must have the shape of the current one, {self.template.shape}; "
+                             f"got {template.shape}")
+        self.template = np.array(template)
+        self._template_stats()
+        self._pending = None
         if self.method == "fft":
-            self._prepare_fft()
+            defer, self._defer = self._defer, True
+            try:
+                self._prepare_fft()
+            finally:
+                self._defer = defer
 
     # ---------------------------------------------------------------- buffers
     def _buf(self, name, dtype, shape):

@@ -324,6 +324,14 @@ class TemplateMatcher:
         self.image_shape = (H, W) if C == 1 else (H, W, 3)
         self.surface_shape = (H - template.shape[0] + 1, W - template.shape[1] + 1)
 
+    def set_template(self, template):
+        """Replace the template by another of the same shape."""
+        check_template(template)
+        if template.shape != self.template.shape:
+            raise ValueError(f"template must have the shape of the current one, {self.template.shape}; "
+                             f"got {template.shape}")
+        self.template = template.copy()
+
     def _check(self, image):
         batched, T, H, W, C = check_match_inputs(image, self.template)
         got = (H, W) if C == 1 else (H, W, 3)

@@ -220,7 +220,8 @@ class TemplateTracker:
         the correlation costs about ``scale^2`` (FFT) to ``scale^4`` (direct) of the full-size one.
     matcher : class, optional
         ``TemplateMatcher``-like class (default :class:`vibrotrack.kernels.TemplateMatcher`; pass
-        ``vibrotrack.kernels.reference.TemplateMatcher`` for the OpenCV twin).
+        ``vibrotrack.kernels.reference.TemplateMatcher`` for the OpenCV twin). A template update
+        calls its ``set_template`` where it has one, and builds a new matcher otherwise.
 
     Notes
     -----
@@ -351,7 +352,10 @@ class TemplateTracker:
             new = mix.astype(np.float32) if self.template.dtype == np.float32 else \
                 np.round(mix).astype(self.template.dtype)
         self.template = np.ascontiguousarray(new)
-        self._matcher = self._matcher_cls(self.template, self.work_shape)
+        if hasattr(self._matcher, "set_template"):  # keeps the matcher's work buffers
+            self._matcher.set_template(self.template)
+        else:
+            self._matcher = self._matcher_cls(self.template, self.work_shape)
 
     def step(self, frame):
         """Track one frame; returns its :class:`ModalityStep`."""

@@ -288,6 +288,33 @@ def test_large_frames_single_launch_path(rng, channels, dtype):
     assert (st.x[1], st.y[1]) == (100, 40)
 
 
+@pytest.mark.parametrize("shape,method", [((256, 272), "fft"), ((256, 272, 3), "fft"), ((H, W), "fft"),
+                                          ((H, W, 3), "direct")])
+def test_set_template_equals_new_matcher(rng, shape, method):
+    # a tracker's template update: set_template gives the surfaces of a new matcher, bit for bit,
+    # through flat (all-zero surface) templates and back, on the one-launch path (256x272: the
+    # template's transform then runs in the next launch), the separate FFT kernels and the direct path
+    img = _image(rng, np.uint8, (2,) + shape)
+    h, w = (33, 41) if shape[0] == 256 else (9, 7)
+    tpls = [np.ascontiguousarray(img[0, 5:5 + h, 9:9 + w]), np.ascontiguousarray(img[1, 20:20 + h, 3:3 + w]),
+            np.full(img[0, :h, :w].shape, 7, np.uint8), np.ascontiguousarray(img[1, 2:2 + h, 30:30 + w])]
+    m = kernels.TemplateMatcher(tpls[0], shape, method=method)
+    for i, tpl in enumerate(tpls):
+        if i:
+            m.set_template(tpl)
+        fresh = kernels.TemplateMatcher(tpl, shape, method=method)
+        assert m.method == fresh.method == ("constant" if i == 2 else method)
+        got = m.surface(img) if i % 2 else m.stats(img[1])[0]  # batch and one frame, in both orders
+        np.testing.assert_array_equal(got, fresh.surface(img) if i % 2 else fresh.surface(img[1]))
+    twin = ref.TemplateMatcher(tpls[0], shape)
+    twin.set_template(tpls[1])
+    np.testing.assert_allclose(twin.surface(img[0]), kernels.TemplateMatcher(tpls[1], shape).surface(img[0]),
+                               atol=PARITY)
+    for bad in (m, twin):
+        with pytest.raises(ValueError, match="shape of the current one"):
+            bad.set_template(tpls[0][:-1])
+
+
 def _one_launch_case(rng):
     """A gray batch, a colour frame and their templates for the one-launch kernel (>= 256x256)."""
     gray = _image(rng, np.uint8, (3, 256, 272))
