@@ -304,8 +304,11 @@ def test_set_template_equals_new_matcher(rng, shape, method):
             m.set_template(tpl)
         fresh = kernels.TemplateMatcher(tpl, shape, method=method)
         assert m.method == fresh.method == ("constant" if i == 2 else method)
-        got = m.surface(img) if i % 2 else m.stats(img[1])[0]  # batch and one frame, in both orders
-        np.testing.assert_array_equal(got, fresh.surface(img) if i % 2 else fresh.surface(img[1]))
+        # after an update: one frame with the statistics pass, a batch (its first launch group
+        # carries the template), and a flat template's zeros
+        frames = img[1] if i in (1, 2) else img
+        got = m.stats(frames)[0] if i == 1 else m.surface(frames)
+        np.testing.assert_array_equal(got, fresh.surface(frames))
     twin = ref.TemplateMatcher(tpls[0], shape)
     twin.set_template(tpls[1])
     np.testing.assert_allclose(twin.surface(img[0]), kernels.TemplateMatcher(tpls[1], shape).surface(img[0]),
