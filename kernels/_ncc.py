@@ -66,6 +66,7 @@ from ._ref_correlation import (
     check_region,
     check_surface,
     check_template,
+    check_template_update,
 )
 
 __all__ = ["match_template", "surface_stats", "TemplateMatcher", "SurfaceStats", "choose_method"]
@@ -1195,7 +1196,6 @@ class TemplateMatcher:
         self._vec = current_arch() == "cpu"  # vector-scratch FFT kernels (see _fft.vector_codegen)
         if self._vec:
             self._L = VL
-        self._defer = bool(_shared)  # one-shot: see _prepare_fft
         if _shared:
             self._share_buffers()
         self._template_stats()
@@ -1205,7 +1205,7 @@ class TemplateMatcher:
                 f"item, more than the {current_arch()} backend runs reliably here (Mesa lavapipe stops "
                 f"shader loops after ~65k iterations); use method='fft' or 'auto'")
         if self.method == "fft":
-            self._prepare_fft()
+            self._prepare_fft(defer=_shared)  # one-shot: the transform in the frame's launch
 
     def _template_stats(self):
         """The template's zero-mean channels, their means and inverse norms, and ``.method``."""
@@ -1235,19 +1235,11 @@ class TemplateMatcher:
         template : ndarray, shape (h, w) or (h, w, 3)
             The shape and channel count of the current template; uint8, uint16 or float32, finite.
         """
-        check_template(template)
-        if template.shape != self.template.shape:
-            raise ValueError(f"template must have the shape of the current one, {self.template.shape}; "
-                             f"got {template.shape}")
+        check_template_update(template, self.template)
         self.template = np.array(template)
         self._template_stats()
-        self._pending = None
         if self.method == "fft":
-            defer, self._defer = self._defer, True
-            try:
-                self._prepare_fft()
-            finally:
-                self._defer = defer
+            self._prepare_fft(defer=True)
 
     # ---------------------------------------------------------------- buffers
     def _buf(self, name, dtype, shape):
@@ -1301,7 +1293,9 @@ class TemplateMatcher:
         return (_rows_fwd_kernel(g["N1"], L), _cols_kernel(g["N0"], g["N1"], template_mode, L),
                 _rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
 
-    def _prepare_fft(self):
+    def _prepare_fft(self, defer=False):
+        """The FFT path's geometry, twiddles and buffers, and the template's spectrum; ``defer``:
+        on the CPU one-launch path, left to the next frame's launch (``self._pending``)."""
         g = _fft_geometry(self._H, self._W, self._h, self._w)
         self._g = g
         C, h, w, N0, N1 = self._C, self._h, self._w, g["N0"], g["N1"]
@@ -1323,8 +1317,7 @@ class TemplateMatcher:
         L = self._L
         G1 = (h + L - 1) // L
         self._pending = None
-        if self._vec and self._defer and self._H * self._W >= _PIPELINE_MIN_PIXELS:
-            # one-shot (match_template): the template's transform runs in the frame's launch
+        if self._vec and defer and self._H * self._W >= _PIPELINE_MIN_PIXELS:
             self._pending = (timg, 1.0 / (N0 * N1))
             return
         wk = _workers(C * G1)

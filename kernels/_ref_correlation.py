@@ -84,6 +84,13 @@ def check_template(template):
     raise ValueError(f"template must be (h, w) gray or (h, w, 3) colour; got shape {template.shape}")
 
 
+def check_template_update(template, current):
+    """Check a template that replaces ``current`` (``set_template``): valid, and of its shape."""
+    check_template(template)
+    if template.shape != current.shape:
+        raise ValueError(f"template must have the shape of the current one, {current.shape}; got {template.shape}")
+
+
 def check_image_shape(shape, tshape, name="image"):
     """Check an image/batch shape against a template shape.
 
@@ -326,10 +333,7 @@ class TemplateMatcher:
 
     def set_template(self, template):
         """Replace the template by another of the same shape."""
-        check_template(template)
-        if template.shape != self.template.shape:
-            raise ValueError(f"template must have the shape of the current one, {self.template.shape}; "
-                             f"got {template.shape}")
+        check_template_update(template, self.template)
         self.template = template.copy()
 
     def _check(self, image):
