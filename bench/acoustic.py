@@ -39,14 +39,14 @@ BAND_64 = (125, 189)  # 64 bins: 1500 .. 2256 Hz
 
 
 def _geometry(quick):
-    from vibrotrack.pipeline.acoustic import iit_like_geometry
+    from vibrotrack.pipeline.acoustic.imaging import iit_like_geometry
 
     mics = iit_like_geometry()
     return mics[::8] if quick else mics
 
 
 def _grid(shape):
-    from vibrotrack.pipeline.acoustic import PinholeCamera, focus_grid
+    from vibrotrack.pipeline.acoustic.imaging import PinholeCamera, focus_grid
 
     cam = PinholeCamera(640, 480, hfov=60.0)
     return focus_grid(cam, shape, DEPTH)

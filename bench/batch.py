@@ -6,7 +6,7 @@ Measured on this machine, in one run:
 
 * ``sequential``: ``locate_recording`` for each recording in this process (the reference: what a
   loop over ``vibrotrack locate`` costs without process start-up);
-* ``dask-1``, ``dask-2``: :func:`vibrotrack.pipeline.batch.run_batch` on a LocalCluster of 1 and
+* ``dask-1``, ``dask-2``: :func:`vibrotrack.pipeline.scaleout.batch.run_batch` on a LocalCluster of 1 and
   2 worker processes (one task thread each). The cluster is started and warmed (Taichi initialised,
   kernels compiled in every worker) before timing; its start-up is reported apart. Every timed run
   writes a fresh output folder (so nothing is skipped);
@@ -60,7 +60,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from vibrotrack import kernels
-    from vibrotrack.pipeline import batch, tiling
+    from vibrotrack.pipeline.scaleout import batch, tiling, workers
 
     arch = kernels.init(args.arch)
     impl = f"{kernels.VibrationFeature.__module__}.{kernels.VibrationFeature.__name__}"
@@ -91,7 +91,7 @@ def main(argv=None):
 
         for n in (1, 2):
             t0 = time.perf_counter()
-            with batch.dask_client(workers=n, arch=arch) as client:
+            with workers.dask_client(workers=n, arch=arch) as client:
                 start_s = time.perf_counter() - t0
                 t = time_call(lambda: batch.run_batch(paths, fresh(), "locate", options=opts, client=client),
                               repeats=args.repeats)
@@ -130,7 +130,7 @@ def main(argv=None):
 
 
 def _feature_args():
-    from vibrotrack.pipeline.localizer import VibrationLocalizer
+    from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
 
     loc = VibrationLocalizer(FPS, F0, HW, theta1=10.0)
     return loc.sos, loc.n0, loc.nf, loc.theta1, loc.theta2

@@ -85,8 +85,9 @@ def run_suite(quick=False, sizes=None, repeats=5):
     """
     from vibrotrack import kernels
     from vibrotrack.kernels import reference
-    from vibrotrack.pipeline.av_inputs import AlignedStream, MapStream
-    from vibrotrack.pipeline.tracking import FusionTracker
+    from vibrotrack.pipeline.fusion.alignment import AlignedStream
+    from vibrotrack.pipeline.io.maps import MapStream
+    from vibrotrack.pipeline.fusion.trackers import FusionTracker
 
     rng = np.random.default_rng(5)
     results = []

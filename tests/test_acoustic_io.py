@@ -5,7 +5,7 @@ import pytest
 from scipy.io import wavfile
 
 from vibrotrack import kernels
-from vibrotrack.pipeline import acoustic as A
+from vibrotrack.pipeline.acoustic import imaging as A
 from vibrotrack.pipeline.cli import main
 from vibrotrack.pipeline.errors import InputError
 

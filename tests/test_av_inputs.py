@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from scipy.io import savemat
 
-from vibrotrack.pipeline.av_inputs import AlignedStream, MapStream, flip_maps, is_iit_folder, load_maps, reduce_bands
+from vibrotrack.pipeline.fusion.alignment import AlignedStream
+from vibrotrack.pipeline.io.maps import MapStream, flip_maps, is_iit_folder, load_maps, reduce_bands
 from vibrotrack.pipeline.errors import InputError
 
 
@@ -101,7 +102,7 @@ def test_iit_layout_mfcc_uses_energy_coefficient(tmp_path):
 
 
 def test_iit_visible_frames_readable_from_same_folder(tmp_path):
-    from vibrotrack.pipeline.sources import open_source
+    from vibrotrack.pipeline.io.sources import open_source
 
     _write_iit(tmp_path / "seq", T=3)
     with open_source(tmp_path / "seq", gray=False) as src:
@@ -158,8 +159,8 @@ def _flicker(T=100, H=24, W=32, fps=1000.0, f=100.0):
 
 
 def test_vibration_maps_from_localizer():
-    from vibrotrack.pipeline.av_inputs import vibration_maps
-    from vibrotrack.pipeline.localizer import VibrationLocalizer
+    from vibrotrack.pipeline.fusion.alignment import vibration_maps
+    from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
 
     frames = _flicker()
     loc = VibrationLocalizer(1000.0, 100.0, 20.0)

@@ -18,7 +18,7 @@ import pytest
 distributed = pytest.importorskip("distributed")
 
 from vibrotrack import kernels  # noqa: E402
-from vibrotrack.pipeline import batch, tiling  # noqa: E402
+from vibrotrack.pipeline.scaleout import batch, tiling, workers  # noqa: E402
 from vibrotrack.pipeline.cli import main as cli_main  # noqa: E402
 
 ARCH = os.environ.get("VIBROTRACK_ARCH", "cpu").strip().lower() or "cpu"
@@ -44,7 +44,7 @@ def client():
     import cloudpickle
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])  # runners defined here run on the workers
-    with batch.dask_client(workers=2, arch=ARCH) as c:
+    with workers.dask_client(workers=2, arch=ARCH) as c:
         yield c
 
 
@@ -68,7 +68,7 @@ def test_kernel_from_another_thread_is_a_clear_error(arch):
 
 def _thread_check_on_worker():
     """On a worker: init in the task thread, then try a kernel call from a fresh thread."""
-    arch = batch.worker_init()
+    arch = workers.worker_init()
     out = {}
 
     def other():
@@ -107,12 +107,12 @@ def test_multithreaded_workers_are_refused():
                       dashboard_address="127.0.0.1:0") as cl, \
             Client(cl) as c:
         with pytest.raises(kernels.BackendError, match="--nthreads 1"):
-            batch.check_client(c)
+            workers.check_client(c)
 
 
 # --------------------------------------------------------------------------- tiles
 def _feature_args():
-    from vibrotrack.pipeline.localizer import VibrationLocalizer
+    from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
 
     loc = VibrationLocalizer(FPS, F0, HW, theta1=10.0)
     return loc, (loc.sos, loc.n0, loc.nf, loc.theta1, loc.theta2)
@@ -232,7 +232,7 @@ def test_surfaces_parallel_equal_one_batch(client):
 def test_track_parallel_equals_sequential_fusion(client):
     import inspect
 
-    from vibrotrack.pipeline.tracking import FusionTracker, TemplateTracker
+    from vibrotrack.pipeline.fusion.trackers import FusionTracker, TemplateTracker
 
     streams, box = _av_streams()
     T, block = len(streams["visible"]), 8

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vibrotrack.pipeline.cli import main
-from vibrotrack.pipeline.outputs import TRACK_HEADER, read_track
+from vibrotrack.pipeline.io.outputs import TRACK_HEADER, read_track
 
 LOCATE = ["--f0", "110", "--half-width", "10", "--t0", "0.009", "--dtf", "0.036", "--theta1", "30"]
 
@@ -100,7 +100,7 @@ def test_locate_multicopter_centroid_near_truth(tmp_path, capsys):
 
 
 def _fan_folder(d, n=40, odd=None, corrupt=None):
-    from vibrotrack.pipeline.synth_hfr import Fan, render_fan_scene
+    from vibrotrack.pipeline.synth.hfr import Fan, render_fan_scene
 
     frames, _, _ = render_fan_scene((24, 24), n_frames=n, fans=[Fan(center=(12, 12), radius=6)])
     d.mkdir()

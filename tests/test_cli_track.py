@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from vibrotrack.pipeline.cli import main
-from vibrotrack.pipeline.metrics import read_boxes
+from vibrotrack.pipeline.io.boxes import read_boxes
 
 T, H, W, BW, BH = 12, 48, 64, 10, 8
 
@@ -122,7 +122,7 @@ def test_bad_inputs(seq, tmp_path, capsys):
     np.savetxt(tmp_path / "short.txt", np.zeros((3, 4)), delimiter=",")
     _bad(capsys, base + ["--groundtruth", str(tmp_path / "short.txt")], "one box per frame")
     _bad(capsys, base + ["--tracker", "kcf" if "kcf" not in __import__(
-        "vibrotrack.pipeline.baselines", fromlist=["x"]).available_trackers() else "nope"], "tracker")
+        "vibrotrack.pipeline.fusion.baselines", fromlist=["x"]).available_trackers() else "nope"], "tracker")
     _bad(capsys, base + ["--vibration", str(tmp_path / "square.npy")], "cannot be aligned")
     _bad(capsys, base + ["--modalities", "acoustic"], "--modalities")
 

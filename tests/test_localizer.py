@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from vibrotrack.pipeline.errors import InputError
-from vibrotrack.pipeline.localizer import TABLE_COLUMNS, SourceBroke, VibrationLocalizer
-from vibrotrack.pipeline.synth_hfr import Fan, render_fan_scene
+from vibrotrack.pipeline.vibration.localizer import TABLE_COLUMNS, SourceBroke, VibrationLocalizer
+from vibrotrack.pipeline.synth.hfr import Fan, render_fan_scene
 
 FPS = 2000.0
 

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from vibrotrack.pipeline.errors import InputError
-from vibrotrack.pipeline.metrics import (PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS, box_metrics, read_boxes,
-                                         write_boxes)
+from vibrotrack.pipeline.fusion.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS, box_metrics
+from vibrotrack.pipeline.io.boxes import read_boxes, write_boxes
 
 
 def test_hand_computed_boxes():

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from vibrotrack.pipeline.errors import InputError
-from vibrotrack.pipeline.mraw import pack12, read_header, unpack12, write_mraw
-from vibrotrack.pipeline.sources import ArraySource, LossyCodecWarning, luminance, open_source
+from vibrotrack.pipeline.io.mraw import pack12, read_header, unpack12, write_mraw
+from vibrotrack.pipeline.io.sources import ArraySource, LossyCodecWarning, luminance, open_source
 
 T, H, W = 21, 12, 16
 

@@ -11,8 +11,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 from vibrotrack.pipeline.cli import main  # noqa: E402
 from vibrotrack.pipeline.errors import InputError  # noqa: E402
-from vibrotrack.pipeline.metrics import read_boxes  # noqa: E402
-from vibrotrack.pipeline.synth_av import make_av_sequence  # noqa: E402
+from vibrotrack.pipeline.io.boxes import read_boxes  # noqa: E402
+from vibrotrack.pipeline.synth.av import make_av_sequence  # noqa: E402
 
 SMALL = dict(quick=True, size=(160, 120), duration=0.5)
 

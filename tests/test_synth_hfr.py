@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from vibrotrack.pipeline.synth_hfr import Fan, render_fan_scene, render_multicopter_scene, write_scene
+from vibrotrack.pipeline.synth.hfr import Fan, render_fan_scene, render_multicopter_scene, write_scene
 
 
 def dominant_hz(series, fps):

@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from vibrotrack.kernels import reference as ref
-from vibrotrack.pipeline.baselines import VisibleParticleFilter, available_trackers, make_tracker
+from vibrotrack.pipeline.fusion.baselines import VisibleParticleFilter, available_trackers, make_tracker
 from vibrotrack.pipeline.errors import InputError
-from vibrotrack.pipeline.tracking import FusionTracker, TemplateTracker, check_box, fusion_weights
+from vibrotrack.pipeline.fusion.trackers import FusionTracker, TemplateTracker, check_box, fusion_weights
 
 H, W, BW, BH = 48, 64, 10, 8
 

@@ -1,0 +1,124 @@
+"""``vibrotrack acoustic``: acoustic images (power maps) from microphone-array signals.
+
+Reads ``--signals`` (multichannel WAV, ``.npy`` ``(T*N, M)`` with ``--sample-rate``, or a folder of
+the IIT dataset's ``A_%06d.dc`` frames) and ``--geometry`` (Acoular XML; ``64`` / ``128`` for the
+bundled arrays), beamforms one map per video frame (``--fps``) onto a grid registered with the
+camera's pixels and writes ``--out maps.npy`` ``(T, h, w)`` float32 (``--video`` also writes an
+overlay-free false-colour MP4 of the maps beside it).
+"""
+
+from __future__ import annotations
+
+__all__ = ["register", "run"]
+
+
+def _pair(text, sep, name, conv):
+    from vibrotrack.pipeline.errors import InputError
+
+    try:
+        a, b = (conv(v) for v in str(text).lower().replace(sep, ",").split(","))
+    except ValueError:
+        raise InputError(f"{name} must be two numbers like A{sep}B; got {text!r}") from None
+    return a, b
+
+
+def register(sub):
+    from vibrotrack.pipeline.cli import add_arch_argument
+
+    p = sub.add_parser("acoustic", help="acoustic images from microphone-array signals (beamforming)",
+                       description="Beamform microphone-array signals into one power map per video frame, "
+                                   "on a grid registered with the camera's pixels.")
+    p.add_argument("--signals", required=True, help="WAV, .npy (samples, mics) or a folder of IIT A_*.dc frames")
+    p.add_argument("--geometry", required=True,
+                   help="microphone positions: Acoular XML file, or 64 (Acoular array_64) / 128 (IIT-like)")
+    p.add_argument("--fps", type=float, required=True, help="maps (video frames) per second")
+    p.add_argument("--sample-rate", type=float, default=None, help="Hz (required for .npy; WAV has its own)")
+    p.add_argument("--out", required=True, help="output maps, FILE.npy (T, h, w) float32")
+    p.add_argument("--image-size", default="640x480", help="camera image WxH in pixels (default 640x480)")
+    p.add_argument("--hfov", type=float, default=60.0, help="camera horizontal field of view, degrees (default 60)")
+    p.add_argument("--camera-offset", default="0,0,0", help="camera centre in the array frame x,y,z metres")
+    p.add_argument("--grid", default="60x80", help="acoustic grid HxW (default 60x80)")
+    p.add_argument("--region", default=None, help="image rectangle x0,y0,x1,y1 the grid covers (default all)")
+    p.add_argument("--distance", type=float, default=3.0, help="focus distance along the optical axis, m (default 3)")
+    p.add_argument("--band", default=None, help="frequency band FMIN,FMAX in Hz (default all bins)")
+    p.add_argument("--block-size", type=int, default=None, help="FFT block inside a frame (default the frame)")
+    p.add_argument("--window", default="rectangular", help="rectangular, hanning, hamming, bartlett, blackman")
+    p.add_argument("--steer", default="classic", help="classic, inverse, 'true level', 'true location'")
+    p.add_argument("--keep-diagonal", action="store_true", help="keep the CSM diagonal (default: removed)")
+    p.add_argument("--flip-y", action="store_true", help="negate the geometry's y (Acoular's y points up)")
+    p.add_argument("--db", action="store_true", help="write levels in dB instead of squared pressure")
+    p.add_argument("--video", action="store_true", help="also write FILE.mp4, the maps in false colour")
+    p.add_argument("--reference", action="store_true", help="use the NumPy reference instead of the kernel")
+    add_arch_argument(p)
+    p.set_defaults(func=run)
+
+
+def run(args):
+    import numpy as np
+
+    from vibrotrack.pipeline.acoustic import imaging as A
+    from vibrotrack.pipeline.cli import init_arch
+    from vibrotrack.pipeline.errors import InputError
+
+    if args.geometry in ("64", "128"):
+        mics = A.default_geometry() if args.geometry == "64" else A.iit_like_geometry()
+    else:
+        mics = A.read_geometry(args.geometry, flip_y=args.flip_y)
+    signals, rate = A.read_signals(args.signals, sample_rate=args.sample_rate, fps=args.fps)
+    if not args.fps > 0:
+        raise InputError(f"--fps must be > 0; got {args.fps}")
+    w, h = _pair(args.image_size, "x", "--image-size", int)
+    offset = _pair3(args.camera_offset)
+    cam = A.PinholeCamera(w, h, hfov=args.hfov, offset=offset)
+    shape = _pair(args.grid, "x", "--grid", int)
+    region = None
+    if args.region:
+        try:
+            region = tuple(float(v) for v in args.region.split(","))
+        except ValueError:
+            raise InputError(f"--region must be x0,y0,x1,y1; got {args.region!r}") from None
+    band = _pair(args.band, ",", "--band", float) if args.band else None
+    if not args.reference:
+        init_arch(args.arch)
+    maps = A.acoustic_maps(signals, mics, rate, args.fps, cam, shape, args.distance, region=region, db=args.db,
+                           reference=args.reference, band=band, block_size=args.block_size, window=args.window,
+                           steer=args.steer, r_diag=not args.keep_diagonal)
+    out = args.out if str(args.out).endswith(".npy") else str(args.out) + ".npy"
+    np.save(out, maps)
+    msg = f"vibrotrack acoustic: wrote {out} ({maps.shape[0]} maps {maps.shape[1]}x{maps.shape[2]}"
+    if args.video:
+        vid = out[:-4] + ".mp4"
+        _write_video(vid, maps, args.fps, (w, h))
+        msg += f"; {vid}"
+    print(msg + ")")
+    return 0
+
+
+def _pair3(text):
+    from vibrotrack.pipeline.errors import InputError
+
+    try:
+        v = tuple(float(x) for x in str(text).split(","))
+    except ValueError:
+        v = ()
+    if len(v) != 3:
+        raise InputError(f"--camera-offset must be x,y,z in metres; got {text!r}")
+    return v
+
+
+def _write_video(path, maps, fps, size):
+    import cv2
+    import numpy as np
+
+    lo, hi = float(np.min(maps)), float(np.max(maps))
+    scale = 255.0 / (hi - lo) if hi > lo else 0.0
+    writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
+    if not writer.isOpened():
+        raise OSError(f"cannot open a video writer for {path!r}")
+    try:
+        for m in maps:
+            g = ((m - lo) * scale).astype(np.uint8)
+            g = cv2.resize(g, size, interpolation=cv2.INTER_LINEAR)
+            writer.write(cv2.applyColorMap(g, cv2.COLORMAP_JET))
+    finally:
+        writer.release()

@@ -1,0 +1,282 @@
+"""Photron MRAW reader (and writer) with its CIH / CIHX header, written from the format description.
+
+An MRAW recording is two files: a header (``NAME.cih``: ``Key : Value`` text lines, or
+``NAME.cihx``: an XML document ``<cih>...</cih>`` inside a small binary wrapper) and the raw frames
+(``NAME.mraw``), frame after frame with no padding, row-major, monochrome:
+
+* 8 bit: one byte per pixel;
+* 16 bit: little-endian ``uint16`` per pixel (an ``EffectiveBit Depth`` below 16 with
+  ``EffectiveBit Side : Higher`` means the value sits in the high bits; it is shifted down);
+* 12 bit: packed big-endian, two pixels in three bytes: ``p0 = b0 << 4 | b1 >> 4``,
+  ``p1 = (b1 & 0x0F) << 8 | b2``.
+
+Only monochrome recordings are read (colour MRAW stores raw Bayer data, which this reader does not
+demosaic: it says so). pyMRAW (GPL) is not used.
+
+The frames are memory-mapped: reading frame ``i`` touches only its bytes. A file shorter than the
+header's frame count is reported when the first missing frame is read, naming that frame.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+
+import numpy as np
+
+from vibrotrack.pipeline.errors import InputError
+
+__all__ = ["MrawHeader", "read_header", "MrawFile", "pack12", "unpack12", "write_mraw"]
+
+
+@dataclass
+class MrawHeader:
+    """What the reader needs from a CIH/CIHX header."""
+
+    fps: float
+    width: int
+    height: int
+    n_frames: int
+    bits: int  # 8, 12 or 16: bits per pixel in the .mraw file
+    effective_bits: int
+    effective_side: str  # "Lower" or "Higher"
+    mono: bool
+    raw: dict
+
+    @property
+    def frame_bytes(self):
+        return self.width * self.height * self.bits // 8
+
+
+def _cih_text(path):
+    raw = {}
+    with open(path, "r", encoding="utf-8", errors="replace") as fh:
+        for line in fh:
+            if " : " not in line:
+                continue
+            key, _, value = line.partition(" : ")
+            raw[key.strip()] = value.strip()
+    return raw
+
+
+def _cihx_xml(path):
+    with open(path, "rb") as fh:
+        data = fh.read()
+    start = data.find(b"<cih>")
+    end = data.rfind(b"</cih>")
+    if start < 0 or end < 0:
+        raise InputError(f"{path}: not a CIHX header (no <cih>...</cih> XML inside)")
+    try:
+        root = ET.fromstring(data[start:end + len(b"</cih>")].decode("utf-8", errors="replace"))
+    except ET.ParseError as exc:
+        raise InputError(f"{path}: corrupt CIHX XML ({exc})") from None
+
+    def find(*paths):
+        for p in paths:
+            el = root.find(p)
+            if el is not None and el.text is not None:
+                return el.text.strip()
+        return None
+
+    raw = {
+        "Record Rate(fps)": find("recordInfo/recordRate"),
+        "Total Frame": find("frameInfo/totalFrame"),
+        "Image Width": find("imageDataInfo/resolution/width"),
+        "Image Height": find("imageDataInfo/resolution/height"),
+        "Color Bit": find("imageDataInfo/colorInfo/bit"),
+        "Color Type": find("imageDataInfo/colorInfo/type"),
+        "EffectiveBit Depth": find("imageDataInfo/effectiveBit/depth"),
+        "EffectiveBit Side": find("imageDataInfo/effectiveBit/side"),
+        "File Format": find("imageFileInfo/fileFormat"),
+    }
+    return {k: v for k, v in raw.items() if v is not None}
+
+
+def read_header(path):
+    """Parse a ``.cih`` or ``.cihx`` header.
+
+    Returns
+    -------
+    MrawHeader
+
+    Raises
+    ------
+    InputError
+        Missing file, missing keys, unsupported bit depth or colour recordings.
+    """
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise InputError(f"{path}: no such header file")
+    raw = _cihx_xml(path) if path.lower().endswith(".cihx") else _cih_text(path)
+
+    def need(key, conv):
+        if key not in raw:
+            raise InputError(f"{path}: header has no '{key}' entry")
+        try:
+            return conv(re.split(r"\s+", raw[key])[0])
+        except ValueError:
+            raise InputError(f"{path}: header entry '{key}' is not a number: {raw[key]!r}") from None
+
+    fps = need("Record Rate(fps)", float)
+    width = need("Image Width", int)
+    height = need("Image Height", int)
+    n_frames = need("Total Frame", int)
+    bits = need("Color Bit", int)
+    fmt = raw.get("File Format", "MRaw")
+    if fmt.lower() != "mraw":
+        raise InputError(f"{path}: header describes file format {fmt!r}; only MRaw is read")
+    ctype = raw.get("Color Type", "Mono")
+    mono = ctype.lower().startswith("mono")
+    if not mono:
+        raise InputError(f"{path}: colour type {ctype!r}: only monochrome MRAW is read (colour MRAW holds raw Bayer data)")
+    if bits not in (8, 12, 16):
+        raise InputError(f"{path}: {bits}-bit pixels; expected 8, 12 or 16")
+    eff = int(raw.get("EffectiveBit Depth", bits).split()[0]) if "EffectiveBit Depth" in raw else bits
+    side = raw.get("EffectiveBit Side", "Lower")
+    if width < 1 or height < 1 or n_frames < 1 or fps <= 0:
+        raise InputError(f"{path}: header gives {width}x{height} pixels, {n_frames} frames at {fps} fps; expected positive values")
+    return MrawHeader(fps, width, height, n_frames, bits, eff, side, mono, raw)
+
+
+def unpack12(packed, n_pixels):
+    """Unpack Photron 12-bit data (two pixels in three bytes, big-endian) to ``uint16``."""
+    b = np.asarray(packed, dtype=np.uint8).reshape(-1, 3).astype(np.uint16)
+    out = np.empty((b.shape[0], 2), dtype=np.uint16)
+    out[:, 0] = (b[:, 0] << 4) | (b[:, 1] >> 4)
+    out[:, 1] = ((b[:, 1] & 0x0F) << 8) | b[:, 2]
+    return out.reshape(-1)[:n_pixels]
+
+
+def pack12(values):
+    """Pack ``uint16`` values < 4096 into Photron 12-bit bytes (even number of values)."""
+    v = np.asarray(values, dtype=np.uint16).reshape(-1)
+    if v.size % 2:
+        raise ValueError("12-bit packing needs an even number of pixels")
+    if v.size and v.max() > 4095:
+        raise ValueError(f"12-bit values must be < 4096; got {int(v.max())}")
+    p = v.reshape(-1, 2)
+    out = np.empty((p.shape[0], 3), dtype=np.uint8)
+    out[:, 0] = p[:, 0] >> 4
+    out[:, 1] = ((p[:, 0] & 0x0F) << 4) | (p[:, 1] >> 8)
+    out[:, 2] = p[:, 1] & 0xFF
+    return out.reshape(-1)
+
+
+class MrawFile:
+    """Memory-mapped frames of an MRAW recording.
+
+    Parameters
+    ----------
+    header_path : path
+        ``.cih`` or ``.cihx``; the frames are in the ``.mraw`` file of the same stem (or
+        ``mraw_path``).
+    """
+
+    def __init__(self, header_path, mraw_path=None):
+        self.header = h = read_header(header_path)
+        self.header_path = os.fspath(header_path)
+        self.path = os.fspath(mraw_path) if mraw_path else os.path.splitext(self.header_path)[0] + ".mraw"
+        if not os.path.isfile(self.path):
+            raise InputError(f"{self.path}: no such file (the frames that go with {self.header_path})")
+        if (h.width * h.height * h.bits) % 8:
+            raise InputError(f"{self.header_path}: {h.width}x{h.height} {h.bits}-bit frames are not a whole number of bytes")
+        size = os.path.getsize(self.path)
+        self.frames_in_file = size // h.frame_bytes
+        self._map = np.memmap(self.path, dtype=np.uint8, mode="r") if size else np.zeros(0, np.uint8)
+        self.dtype = np.dtype(np.uint8 if h.bits == 8 else np.uint16)
+
+    @property
+    def n_frames(self):
+        return self.header.n_frames
+
+    def read(self, start, stop):
+        """Frames ``start:stop`` as ``(T, H, W)`` uint8 (8 bit) or uint16 (12/16 bit)."""
+        h = self.header
+        if stop > self.frames_in_file:
+            raise InputError(
+                f"{self.path}: frame {max(start, self.frames_in_file)} is missing: the file holds "
+                f"{self.frames_in_file} whole frames but the header says {h.n_frames}")
+        fb = h.frame_bytes
+        chunk = self._map[start * fb: stop * fb]
+        T = stop - start
+        if h.bits == 8:
+            out = np.array(chunk).reshape(T, h.height, h.width)
+        elif h.bits == 16:
+            out = chunk.view("<u2").astype(np.uint16).reshape(T, h.height, h.width)
+            if h.effective_side.lower().startswith("h") and h.effective_bits < 16:
+                out >>= 16 - h.effective_bits
+        else:
+            n = h.width * h.height
+            if n % 2:  # frames with an odd pixel count would straddle a byte: unpack frame by frame
+                raise InputError(f"{self.header_path}: 12-bit frames with an odd number of pixels are not supported")
+            out = unpack12(chunk, T * n).reshape(T, h.height, h.width)
+        return out
+
+    def close(self):
+        self._map = None
+
+
+def write_mraw(stem, frames, fps, bits=None, header="cih", effective_bits=None):
+    """Write ``(T, H, W)`` frames as ``stem.mraw`` plus a ``stem.cih`` or ``stem.cihx`` header.
+
+    Parameters
+    ----------
+    stem : path without extension
+    frames : ndarray (T, H, W), uint8 or uint16
+    fps : float
+    bits : {8, 12, 16}, optional
+        Default 8 for uint8 and 16 for uint16 frames.
+    header : {"cih", "cihx"}
+
+    Returns
+    -------
+    str
+        The header's path.
+    """
+    frames = np.asarray(frames)
+    T, H, W = frames.shape
+    bits = bits or (8 if frames.dtype == np.uint8 else 16)
+    eff = effective_bits or bits
+    stem = os.fspath(stem)
+    with open(stem + ".mraw", "wb") as fh:
+        if bits == 8:
+            fh.write(frames.astype(np.uint8).tobytes())
+        elif bits == 16:
+            fh.write(frames.astype("<u2").tobytes())
+        elif bits == 12:
+            fh.write(pack12(frames).tobytes())
+        else:
+            raise ValueError(f"bits must be 8, 12 or 16; got {bits}")
+    entries = {
+        "Record Rate(fps)": f"{fps:g}", "Total Frame": str(T), "Image Width": str(W), "Image Height": str(H),
+        "Color Type": "Mono", "Color Bit": str(bits), "File Format": "MRaw",
+        "EffectiveBit Depth": str(eff), "EffectiveBit Side": "Lower",
+    }
+    if header == "cih":
+        path = stem + ".cih"
+        with open(path, "w", encoding="utf-8") as fh:
+            fh.write("#Camera Information Header\n")
+            for k, v in entries.items():
+                fh.write(f"{k} : {v}\n")
+    elif header == "cihx":
+        path = stem + ".cihx"
+        xml = (
+            "<?xml version=\"1.0\" encoding=\"UTF-8\" ?>\n<cih>\n"
+            "<fileInfo><date>2020/01/01</date></fileInfo>\n"
+            f"<recordInfo><recordRate>{fps:g}</recordRate><shutterSpeed>{1/fps:g}</shutterSpeed></recordInfo>\n"
+            f"<frameInfo><totalFrame>{T}</totalFrame><recordedFrame>{T}</recordedFrame></frameInfo>\n"
+            "<imageDataInfo>"
+            f"<resolution><width>{W}</width><height>{H}</height></resolution>"
+            f"<colorInfo><type>Mono</type><bit>{bits}</bit></colorInfo>"
+            f"<effectiveBit><depth>{eff}</depth><side>Lower</side></effectiveBit>"
+            "</imageDataInfo>\n"
+            "<imageFileInfo><fileFormat>MRaw</fileFormat></imageFileInfo>\n</cih>\n"
+        )
+        # CIHX files start with a small binary preamble before the XML
+        with open(path, "wb") as fh:
+            fh.write(b"\x00\x01\x02\x03" + b"\x00" * 12 + xml.encode("utf-8"))
+    else:
+        raise ValueError(f"header must be 'cih' or 'cihx'; got {header!r}")
+    return path

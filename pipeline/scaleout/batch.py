@@ -1,0 +1,508 @@
+"""Batches on Dask: many recordings in parallel, each written exactly as the single command writes it.
+
+Everything here runs on :mod:`dask.distributed` (a ``LocalCluster`` on this machine, or any
+scheduler given by address); nothing is home-made.
+
+Batches
+-------
+:func:`run_batch` takes a manifest (CSV, one recording per row with its own parameters, or a
+glob), submits one task per recording and writes, per recording, exactly the files the single
+command writes (``vibrotrack locate`` / ``vibrotrack track``) into ``OUT/<name>/``, plus
+``OUT/index.csv`` (recording, status, frames, seconds, error). Each recording is written into a
+private folder under ``OUT/.partial/`` and renamed to ``OUT/<name>`` when complete (an atomic
+rename on one file system), so a folder ``OUT/<name>`` is always complete, a re-run skips it, and a
+task that runs twice (a worker lost after finishing) cannot write it twice: the second rename
+fails and its copy is discarded. Paths of the private folder in the JSON files the command wrote
+(``summary.json`` lists its outputs) are rewritten to the final folder before the rename. A failing
+recording is reported in ``index.csv``, leaves no folder (partial files discarded), does not stop
+the others and is retried by a re-run; a worker that dies is replaced and its task retried on
+another worker by the Dask scheduler (``distributed.scheduler.allowed-failures`` times).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import glob as _glob
+import io
+import os
+import shutil
+import time
+import traceback
+import uuid
+from pathlib import Path
+
+from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.scaleout.workers import check_client, dask_client, worker_init
+
+__all__ = [
+    "read_manifest",
+    "process_recording",
+    "run_batch",
+    "locate_recording",
+    "track_recording",
+    "command_args",
+    "INDEX_FIELDS",
+]
+
+#: Columns of ``OUT/index.csv``.
+INDEX_FIELDS = ("recording", "status", "frames", "seconds", "error")
+#: Folder under OUT holding recordings being written.
+PARTIAL_DIR = ".partial"
+#: Seconds between rewrites of index.csv while a batch runs (and once at the end).
+INDEX_INTERVAL_S = 5.0
+
+
+# --------------------------------------------------------------------------- manifests
+def _safe_name(text):
+    keep = "".join(c if (c.isalnum() or c in "-_.") else "_" for c in str(text)).strip("._")
+    return keep or "recording"
+
+
+def read_manifest(manifest):
+    """The recordings of a manifest, as a list of dicts.
+
+    Parameters
+    ----------
+    manifest : str, path, or list
+        * a CSV file with a header: a column ``recording`` (or ``path``) holding each recording's
+          path (relative paths are relative to the CSV's folder), an optional ``name`` column (the
+          output folder's name; default the file name without suffix) and any other columns as that
+          recording's parameters (options of the single command by their long name, ``-`` or
+          ``_``; an empty cell means the batch-wide value);
+        * a glob pattern (``"archive/*.npy"``): every match, default parameters;
+        * a list of paths or of dicts like the CSV's rows.
+
+    Returns
+    -------
+    list of dict
+        ``{"recording": path, "name": str, "params": {option: value}}``, names unique.
+
+    Raises
+    ------
+    InputError
+        Missing file, no ``recording`` column, no match for a glob, duplicate names.
+    """
+    rows = []
+    if isinstance(manifest, (list, tuple)):
+        for item in manifest:
+            rows.append(dict(item) if isinstance(item, dict) else {"recording": os.fspath(item)})
+        base = Path.cwd()
+    else:
+        text = os.fspath(manifest)
+        if text.lower().endswith(".csv") and os.path.isfile(text):
+            base = Path(text).resolve().parent
+            with open(text, newline="") as f:
+                reader = csv.DictReader(f)
+                fields = [c.strip() for c in (reader.fieldnames or [])]
+                col = "recording" if "recording" in fields else "path" if "path" in fields else None
+                if col is None:
+                    raise InputError(f"manifest {text}: needs a header with a 'recording' (or 'path') column; "
+                                     f"got columns {fields}")
+                for i, row in enumerate(reader, start=2):
+                    row = {(k or "").strip(): (v or "").strip() for k, v in row.items() if k is not None}
+                    if not any(row.values()):
+                        continue
+                    if not row.get(col):
+                        raise InputError(f"manifest {text}, line {i}: empty '{col}' cell")
+                    row["recording"] = row.pop(col)
+                    rows.append(row)
+        elif any(c in text for c in "*?["):
+            base = Path.cwd()
+            rows = [{"recording": p} for p in sorted(_glob.glob(text))]
+            if not rows:
+                raise InputError(f"no recording matches the pattern {text!r}")
+        elif os.path.exists(text):
+            raise InputError(f"manifest {text}: expected a .csv file or a glob pattern")
+        else:
+            raise InputError(f"manifest {text} does not exist (give a .csv file or a glob pattern)")
+    out, seen = [], {}
+    for row in rows:
+        rec = os.fspath(row.pop("recording"))
+        path = rec if os.path.isabs(rec) else os.fspath(base / rec)
+        name = _safe_name(row.pop("name", "") or Path(rec.rstrip("/\\")).stem or Path(rec).name)
+        if name in seen:
+            raise InputError(f"two recordings would write the same output folder {name!r}: {seen[name]} and {rec} "
+                             "(add a 'name' column to the manifest)")
+        seen[name] = rec
+        params = {k: v for k, v in row.items() if k and not (isinstance(v, str) and v == "")}
+        out.append({"recording": path, "name": name, "params": params})
+    if not out:
+        raise InputError(f"manifest {manifest} lists no recording")
+    return out
+
+
+# --------------------------------------------------------------------------- one recording
+def _runner_for(command):
+    if callable(command):
+        return command
+    try:
+        return {"locate": locate_recording, "track": track_recording}[command]
+    except KeyError:
+        raise InputError(f"batch command must be 'locate' or 'track'; got {command!r}") from None
+
+
+def _repoint_paths(tmp, final):
+    """Rewrite the private folder's path to the final one in the JSON files a command wrote
+    (``summary.json`` lists its outputs by path), before the folder is renamed."""
+    import json
+
+    pairs = [(os.fspath(tmp), os.fspath(final))]
+    pairs.append((json.dumps(pairs[0][0])[1:-1], json.dumps(pairs[0][1])[1:-1]))  # as escaped in JSON
+    for path in Path(tmp).rglob("*.json"):
+        if path.stat().st_size > 16 << 20:
+            continue
+        text = path.read_text(encoding="utf-8")
+        new = text
+        for old, rep in pairs:
+            new = new.replace(old, rep)
+        if new != text:
+            path.write_text(new, encoding="utf-8")
+
+
+def process_recording(command, recording, name, out_root, params=None, arch=None, run_id=None):
+    """One batch task: run one recording into ``out_root/name`` atomically.
+
+    Parameters
+    ----------
+    command : {"locate", "track"} or callable
+        The single command whose files to write, or ``runner(recording, out_dir, **params) -> dict``
+        (a dict with ``frames`` if known).
+    recording : str
+        Path of the recording.
+    name : str
+        Output folder name under ``out_root``.
+    out_root : str
+        The batch's output folder (shared by all workers).
+    params : dict, optional
+        Options for this recording.
+    arch : str, optional
+        Backend for the worker (see :func:`worker_init`).
+    run_id : str, optional
+        The batch run's id: attempts write under ``out_root/.partial/<run_id>/`` (removed by
+        :func:`run_batch` at the end, with whatever a killed attempt left there).
+
+    Returns
+    -------
+    dict
+        An ``index.csv`` row: ``status`` is ``done`` or ``failed`` (``error`` says why); never
+        raises for a bad recording. A recording found complete (an earlier attempt of this task
+        finished before its worker was lost) is ``done`` without writing anything.
+    """
+    t0 = time.perf_counter()
+    final = Path(out_root) / name
+    row = {"recording": name, "status": "done", "frames": "", "seconds": "", "error": ""}
+    if final.is_dir():
+        return row
+    tmp = Path(out_root) / PARTIAL_DIR / (run_id or "run") / f"{name}.{uuid.uuid4().hex[:12]}"
+    try:
+        worker_init(arch)
+        tmp.mkdir(parents=True)
+        info = _runner_for(command)(recording, os.fspath(tmp), **(params or {})) or {}
+        frames = info.get("frames") if isinstance(info, dict) else None
+        _repoint_paths(tmp, final)
+        try:
+            os.rename(tmp, final)  # atomic; fails if another attempt finished first
+        except OSError:
+            if not final.is_dir():
+                raise
+            shutil.rmtree(tmp, ignore_errors=True)
+        row["frames"] = "" if frames is None else int(frames)
+    except Exception as exc:  # a bad recording fails alone
+        shutil.rmtree(tmp, ignore_errors=True)
+        row["status"] = "failed"
+        msg = " ".join(str(exc).split()) or type(exc).__name__
+        row["error"] = msg if isinstance(exc, (InputError, ValueError, TypeError, OSError)) else \
+            f"{type(exc).__name__}: {msg}"
+        if os.environ.get("VIBROTRACK_DEBUG"):
+            row["error"] += " | " + " ".join(traceback.format_exc().split())
+    row["seconds"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+#: Options a manifest row may not set (one backend per worker process; the output is the batch's).
+_BATCH_WIDE = ("arch", "out", "help")
+
+
+def command_parser(command):
+    """The single command's own ``argparse`` parser (``vibrotrack locate`` / ``vibrotrack track``)."""
+    import argparse
+    import importlib
+
+    mod = importlib.import_module(f"vibrotrack.pipeline.cli.{command}")
+    sub = argparse.ArgumentParser(prog="vibrotrack").add_subparsers()
+    mod.register(sub)
+    return sub.choices[command]
+
+
+def _option_argv(parser, command, params):
+    """``--option value`` words for ``params`` (long option names with ``-`` or ``_``; values typed
+    or strings; a flag takes a bool or ``1/0, true/false, yes/no``)."""
+    by_dest = {}
+    for a in parser._actions:
+        if a.option_strings:
+            by_dest.setdefault(a.dest, []).append(a)
+    argv = []
+    for key, value in (params or {}).items():
+        dest = str(key).strip().lstrip("-").replace("-", "_")
+        actions = by_dest.get(dest)
+        if dest in _BATCH_WIDE and actions:
+            raise InputError(f"{key!r} is set for the whole batch, not per recording")
+        if not actions:
+            known = ", ".join(sorted(d for d in by_dest if d not in _BATCH_WIDE))
+            raise InputError(f"{key!r} is not an option of `vibrotrack {command}` (options: {known})")
+        flags = [a for a in actions if a.nargs == 0]
+        if flags:  # --video, --no-gate, --progress / --no-progress
+            if isinstance(value, bool) or value is None:
+                on = value
+            else:
+                text = str(value).strip().lower()
+                if text not in ("1", "0", "true", "false", "yes", "no", "on", "off", "y", "n"):
+                    raise InputError(f"{key!r} is a flag: give 1/0, true/false or yes/no; got {value!r}")
+                on = text in ("1", "true", "yes", "on", "y")
+            for a in flags:
+                if a.const is on:
+                    argv.append(max(a.option_strings, key=len))
+                    break
+            continue
+        action = actions[0]
+        opt = max(action.option_strings, key=len)
+        for v in (value if isinstance(value, (list, tuple)) else [value]):
+            argv += [opt, repr(v) if isinstance(v, float) else str(v)]
+    return argv
+
+
+def _sequence_defaults(folder, params):
+    """``vibrotrack track`` options for a sequence folder as ``vibrotrack synth av-*`` writes it
+    (``visible.npy``, ``acoustic.npy``, ``groundtruth.txt``, ``meta.json``), for the options the
+    manifest row does not give."""
+    import json
+
+    given = {str(k).strip().lstrip("-").replace("-", "_") for k in params}
+    folder = Path(folder)
+    out = {}
+    meta = {}
+    with contextlib.suppress(OSError, ValueError):
+        meta = json.loads((folder / "meta.json").read_text())
+    visible = sorted(folder.glob("visible.*"))
+    if "visible" not in given:
+        if not visible:
+            raise InputError(f"{folder}: a sequence folder needs a visible.* file (or give a 'visible' column)")
+        out["visible"] = os.fspath(visible[0])
+    acoustic = sorted(folder.glob("acoustic.*"))
+    if "audio" not in given and acoustic:
+        out["audio"] = os.fspath(acoustic[0])
+    gt = folder / "groundtruth.txt"
+    if "groundtruth" not in given and gt.is_file():
+        out["groundtruth"] = os.fspath(gt)
+    if "init" not in given:
+        src = Path(out.get("groundtruth") or params.get("groundtruth") or gt)
+        first = ""
+        with contextlib.suppress(OSError):
+            first = next((ln.strip() for ln in src.read_text().splitlines() if ln.strip()), "")
+        if not first:
+            raise InputError(f"{folder}: no initial box: give an 'init' column (x,y,w,h) or a groundtruth.txt")
+        out["init"] = first
+    if "fps" not in given and meta.get("fps_visible"):
+        out["fps"] = float(meta["fps_visible"])
+    if "audio_fps" not in given and meta.get("fps_acoustic") and ("audio" in out or "audio" in given):
+        out["audio_fps"] = float(meta["fps_acoustic"])
+    return out
+
+
+def command_args(command, recording, out_dir, params=None):
+    """The single command's parsed arguments for one recording: its own parser, its defaults.
+
+    ``locate``: the recording is the input. ``track``: the recording is the visible video, or a
+    sequence folder (``visible.*``, ``acoustic.*``, ``groundtruth.txt``, ``meta.json`` as
+    ``vibrotrack synth av-*`` writes them) whose files fill the options the row leaves out.
+
+    Raises
+    ------
+    InputError
+        An unknown option, or a value the command's parser rejects (its message).
+    """
+    from vibrotrack import kernels
+
+    params = dict(params or {})
+    parser = command_parser(command)
+    if command == "locate":
+        argv = [os.fspath(recording), "--out", os.fspath(out_dir)]
+        if not any(str(k).strip().lstrip("-").replace("-", "_") == "progress" for k in params):
+            params["progress"] = False  # no progress bars from the workers unless asked
+    elif command == "track":
+        if os.path.isdir(recording):
+            params = {**_sequence_defaults(recording, params), **params}
+        elif "visible" not in {str(k).replace("-", "_") for k in params}:
+            params["visible"] = os.fspath(recording)
+        argv = ["--out", os.fspath(out_dir)]
+    else:
+        raise InputError(f"batch command must be 'locate' or 'track'; got {command!r}")
+    argv += _option_argv(parser, command, params)
+    err = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(err):
+            args = parser.parse_args(argv)
+    except SystemExit:
+        lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+        msg = lines[-1] if lines else f"bad options {params}"
+        raise InputError(msg.split(": error: ", 1)[-1]) from None
+    args.command = command
+    if getattr(args, "arch", None) is None and kernels.is_initialized():
+        args.arch = kernels.current_arch()  # the worker's backend (worker_init), not its environment's
+    return args
+
+
+def _run_single_command(command, recording, out_dir, params):
+    args = command_args(command, recording, out_dir, params)
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = args.func(args)
+    if rc not in (None, 0):
+        raise RuntimeError(f"vibrotrack {command} exited with status {rc}")
+    return {"frames": _frames_written(command, out_dir)}
+
+
+def _frames_written(command, out_dir):
+    """Frames the single command processed, read back from its files (None if unknown)."""
+    import json
+
+    with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
+        if command == "locate":
+            return int(json.loads((Path(out_dir) / "summary.json").read_text())["frames"])
+        if command == "track":
+            return sum(1 for ln in (Path(out_dir) / "boxes.txt").read_text().splitlines() if ln.strip())
+    return None
+
+
+def locate_recording(recording, out_dir, **params):
+    """``vibrotrack locate RECORDING --out OUT_DIR [options]`` as a function: the same code, the same files.
+
+    Parameters
+    ----------
+    recording : str or path
+    out_dir : str or path
+    **params
+        The command's options by their long names (``f0=110``, ``half_width=10``, ``video=True``...),
+        as values or strings (a manifest's cells).
+
+    Returns
+    -------
+    dict
+        ``{"frames": n}``.
+    """
+    return _run_single_command("locate", recording, out_dir, params)
+
+
+def track_recording(recording, out_dir, **params):
+    """``vibrotrack track --visible ... --out OUT_DIR [options]`` as a function: the same code, the same files.
+
+    ``recording`` is the visible video, or a sequence folder (see :func:`command_args`).
+    Returns ``{"frames": n}``.
+    """
+    return _run_single_command("track", recording, out_dir, params)
+
+
+# --------------------------------------------------------------------------- batches
+def _read_index(path):
+    try:
+        with open(path, newline="") as f:
+            return {r["recording"]: r for r in csv.DictReader(f)}
+    except (OSError, KeyError, csv.Error):
+        return {}
+
+
+def _write_index(path, rows):
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=INDEX_FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow(r)
+    os.replace(tmp, path)
+
+
+def run_batch(manifest, out, command="locate", *, options=None, client=None, scheduler=None, workers=None,
+              arch=None, progress=False):
+    """Process every recording of a manifest in parallel, one Dask task each.
+
+    Parameters
+    ----------
+    manifest : str, path or list
+        See :func:`read_manifest`.
+    out : str or path
+        Output folder: ``out/<name>/`` per recording (the single command's files) and ``out/index.csv``.
+    command : {"locate", "track"} or callable
+        What to run per recording; a callable ``runner(recording, out_dir, **params) -> dict`` runs
+        instead (it must be importable or picklable on the workers).
+    options : dict, optional
+        Options for every recording; a manifest row's own parameters override them.
+    client : distributed.Client, optional
+        Where to run. Without it, ``scheduler`` (an address) or a new local cluster of ``workers``
+        processes is used and closed afterwards.
+    arch : str, optional
+        Backend for the workers.
+    progress : bool
+        Print one line per finished recording.
+
+    Returns
+    -------
+    list of dict
+        The rows of ``out/index.csv`` in manifest order. Recordings already complete in ``out``
+        are ``skipped`` (their frames and seconds carried over from the previous index).
+    """
+    records = read_manifest(manifest)
+    if not callable(command):
+        _runner_for(command)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    index_path = out / "index.csv"
+    previous = _read_index(index_path)
+    rows = {}
+    todo = []
+    for rec in records:
+        if (out / rec["name"]).is_dir():
+            old = previous.get(rec["name"], {})
+            rows[rec["name"]] = {"recording": rec["name"], "status": "skipped", "frames": old.get("frames", ""),
+                                 "seconds": old.get("seconds", ""), "error": ""}
+        else:
+            todo.append(rec)
+    base = dict(options or {})
+    if todo:
+        with contextlib.ExitStack() as stack:
+            if client is None:
+                client = stack.enter_context(dask_client(scheduler=scheduler, workers=workers, arch=arch))
+            else:
+                check_client(client)
+            from distributed import as_completed
+
+            futures = {}
+            run_id = uuid.uuid4().hex[:12]
+            label = _safe_name(getattr(command, "__name__", command))
+            root = os.fspath(out.resolve())
+            for rec in todo:
+                params = {**base, **rec["params"]}
+                fut = client.submit(process_recording, command, rec["recording"], rec["name"], root, params, arch,
+                                    run_id, pure=False, key=f"vibrotrack-{label}-{rec['name']}-{uuid.uuid4().hex[:8]}")
+                futures[fut] = rec
+            last_write = time.monotonic()
+            for fut in as_completed(list(futures)):
+                rec = futures[fut]
+                try:
+                    row = fut.result()
+                except Exception as exc:  # the task itself was lost (e.g. workers kept dying)
+                    row = {"recording": rec["name"], "status": "failed", "frames": "", "seconds": "",
+                           "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
+                rows[rec["name"]] = row
+                fut.release()
+                if time.monotonic() - last_write > INDEX_INTERVAL_S:  # progress on disk, O(N) per write
+                    _write_index(index_path, [rows[r["name"]] for r in records if r["name"] in rows])
+                    last_write = time.monotonic()
+                if progress:
+                    print(f"{row['status']:>8} {rec['name']} {row['seconds']} s {row['error']}".rstrip(), flush=True)
+            shutil.rmtree(out / PARTIAL_DIR / run_id, ignore_errors=True)  # what killed attempts left
+    ordered = [rows[r["name"]] for r in records]
+    _write_index(index_path, ordered)
+    with contextlib.suppress(OSError):
+        (out / PARTIAL_DIR).rmdir()  # only when empty: other runs may be writing there
+    return ordered
