@@ -3,7 +3,7 @@
 Measures ms per frame at 640x480 and 1280x720, templates 16..128 px, gray and RGB, for
 ``match_template`` (one call: template prepared every time), ``TemplateMatcher.surface`` (template
 prepared once, as a tracker uses it) on one frame and on a batch, and OpenCV in the same run on the
-same inputs (RGB: one cv2 call per channel and their mean, the quantity SPEC §2.1 defines; OpenCV's
+same inputs (RGB: one cv2 call per channel and their mean, the quantity docs/method.md §2.1 defines; OpenCV's
 own pooled 3-channel call is timed as well).
 
     python bench/correlation.py [--quick] [--arch cpu] [--sizes 640x480,...] [--out FILE.json]
@@ -211,7 +211,7 @@ def main(argv=None):
     results = run_suite(quick=args.quick, sizes=sizes)
     notes = ["ms per frame, medians of >= 7 runs and >= 0.5 s of timed calls after one warm-up; "
              "OpenCV measured in the same run",
-             "RGB OpenCV = mean of three per-channel cv2.matchTemplate calls (SPEC 2.1); "
+             "RGB OpenCV = mean of three per-channel cv2.matchTemplate calls (docs/method.md §2.1); "
              "'opencv-pooled' = one 3-channel call"]
     out = args.out or Path(__file__).resolve().parent / "results" / f"{SUITE}-{arch}.json"
     path = save(document(SUITE, results, notes), out)

@@ -1,4 +1,4 @@
-"""Fusion-tracker suite: frames/s of ``FusionTracker`` on RGB video + acoustic maps (SPEC section 2).
+"""Fusion-tracker suite: frames/s of ``FusionTracker`` on RGB video + acoustic maps (docs/method.md §2).
 
 Per video frame the tracker (i) resamples the acoustic map (36 x 48 at 12 fps) onto the video's grid
 and frame time, (ii) correlates the visible RGB frame with the template (three channel surfaces,

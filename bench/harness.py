@@ -10,7 +10,7 @@ against ``bench/schema.json``, and writes
 * ``OUT/bench.json``: the run document (schema: ``run_document``), holding every suite document;
 * ``OUT/<arch>/<suite>.json``: each suite document on its own (schema: ``suite_document``);
 * ``OUT/bench.md``: Markdown tables (throughput and ratio to the reference per kernel, size and
-  backend; the vibration feature laid out like seed 001's Table 1 with the paper's figures);
+  backend; the vibration feature laid out like the vibration paper's Table 1 with the paper's figures);
 * ``OUT/plots/<suite>.png``: throughput against pixels, log-log, one line per backend and reference.
 
 Registered variants (see ``bench/variants.py``) are measured in the same workers.
@@ -45,9 +45,9 @@ SUITE_ORDER = ["vibration", "iir", "window", "correlation", "acoustic", "fusion"
 NOT_SUITES = {"harness", "variants"}
 README_START, README_END = "<!-- bench:start -->", "<!-- bench:end -->"
 
-#: seed 001, Table 1 (SPEC.md §1): whole feature on an i7-4820K (2013), p = 4, CPU
+#: the vibration paper, Table 1 (docs/method.md §1): whole feature on an i7-4820K (2013), p = 4, CPU
 PAPER_TABLE1 = {
-    "label": "seed 001 (i7-4820K, 2013, CPU)",
+    "label": "the vibration paper (i7-4820K, 2013, CPU)",
     "side": [64, 128, 256, 512, 1024, 2048],
     "ms_per_frame": [0.16, 0.66, 2.69, 10.47, 39.78, 157.38],
     "frames_per_s": [6143, 1517, 372, 96, 25, 6],
@@ -741,7 +741,7 @@ def render_markdown(run_doc, plots=(), rel_to=None, heading="#"):
             continue
         out += [f"{h}# {suite}", ""]
         if suite == "vibration":
-            out += ["Laid out like seed 001's Table 1 (whole feature per frame):", "", vibration_table(run_doc), ""]
+            out += ["Laid out like the vibration paper's Table 1 (whole feature per frame):", "", vibration_table(run_doc), ""]
         out += [table, ""]
         if suite in plot_by_suite:
             p = plot_by_suite[suite]

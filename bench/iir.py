@@ -1,7 +1,7 @@
 """IIR suite: ``kernels.sosfilt_frames`` against ``scipy.signal.sosfilt``.
 
 Per-pixel band-pass of a stack of uint8 frames (Butterworth, fs 2000 Hz, 110 +- 10 Hz, 2 sections,
-the parameters of seed 001's fan experiment), streaming state carried in ``zi``. References, timed
+the parameters of the vibration paper's fan experiment), streaming state carried in ``zi``. References, timed
 in the same process on the same frames:
 
 * ``scipy``: the twin ``vibrotrack.kernels.reference.sosfilt_frames`` (``scipy.signal.sosfilt``

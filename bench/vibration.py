@@ -1,4 +1,4 @@
-"""Frames/s of the whole vibration feature (SPEC §1) against its SciPy twin, seed 001's Table 1.
+"""Frames/s of the whole vibration feature (docs/method.md §1) against its SciPy twin, the vibration paper's Table 1.
 
 Usage::
 
@@ -21,7 +21,7 @@ from _common import document, markdown_table, record, save, time_call
 
 FS, F0, HW, N0, NF = 2000.0, 110.0, 10.0, 18, 72
 SIZES = (64, 128, 256, 512, 1024, 2048)
-#: seed 001, CPU time per frame of the whole feature, i7-4820K, p=4 (SPEC §1)
+#: the vibration paper, CPU time per frame of the whole feature, i7-4820K, p=4 (docs/method.md §1)
 PAPER_MS = {64: 0.16, 128: 0.66, 256: 2.69, 512: 10.47, 1024: 39.78, 2048: 157.38}
 
 

@@ -1,7 +1,7 @@
 """Moving-window suite: ``kernels.move_max`` / ``move_min`` / ``move_mean`` against ``scipy.ndimage``.
 
 Trailing windows along time of every pixel, streaming state carried between calls, with the window
-lengths of the vibration feature at seed 001's fan parameters (fs 2000 Hz: cycle window n0 = 18
+lengths of the vibration feature at the vibration paper's fan parameters (fs 2000 Hz: cycle window n0 = 18
 frames for the extrema, averaging window nf = 72 frames for the mean). Extrema run on uint8 frames
 (the raw brightness), the mean on float32 frames (it averages float ranges in the feature).
 

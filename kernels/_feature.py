@@ -1,4 +1,4 @@
-"""The fused streaming vibration feature (SPEC §1): one kernel launch per chunk.
+"""The fused streaming vibration feature (docs/method.md §1): one kernel launch per chunk.
 
 Each thread owns ``L`` consecutive pixels (SIMD lanes) and walks the chunk in time doing the IIR,
 both trailing ranges, both trailing means, the ratio, the thresholds and its share of the per-frame
@@ -318,7 +318,7 @@ def _padded_groups(frames, L, buf=None):
 
 
 class VibrationFeature:
-    """Streaming vibration feature of seed 001 (SPEC §1), one fused Taichi kernel per chunk.
+    """Streaming vibration feature of the vibration paper (docs/method.md §1), one fused Taichi kernel per chunk.
 
     Per pixel: band-pass ``g`` of the brightness ``I``; ranges ``I_A``, ``g_A`` over the trailing
     ``n0`` frames; their trailing means ``K``, ``G`` over ``nf`` frames; vibration pixel

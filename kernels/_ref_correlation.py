@@ -1,6 +1,6 @@
 """NumPy/OpenCV twins of the correlation-surface kernels (same signatures, same contracts).
 
-They define what the Taichi kernels in :mod:`vibrotrack.kernels` compute (SPEC §2.1-2.2) and are
+They define what the Taichi kernels in :mod:`vibrotrack.kernels` compute (docs/method.md §2.1-2.2) and are
 the reference in the tests.
 
 Contracts shared with the kernels
@@ -10,7 +10,7 @@ Contracts shared with the kernels
   ``s = sum (I - mean_I)(R - mean_R) / sqrt(sum (I - mean_I)^2 * sum (R - mean_R)^2)``.
   The surface is float32 of shape ``(H - h + 1, W - w + 1)``.
 * Colour: image ``(H, W, 3)`` with a template ``(h, w, 3)``; the surface is the mean of the three
-  per-channel surfaces (SPEC §2.1; OpenCV itself would pool the channels into one score).
+  per-channel surfaces (docs/method.md §2.1; OpenCV itself would pool the channels into one score).
 * The template's number of dimensions says what the image is: with a gray ``(h, w)`` template an
   image is ``(H, W)`` or a batch ``(T, H, W)``; with a colour template it is ``(H, W, 3)`` or a
   batch ``(T, H, W, 3)``. A batch gives ``(T, H - h + 1, W - w + 1)``.
@@ -238,7 +238,7 @@ def match_template(image, template, *, method="auto"):
 # --------------------------------------------------------------------------- statistics
 @dataclass
 class SurfaceStats:
-    """Statistics of a correlation surface (SPEC §2.2, §2.4).
+    """Statistics of a correlation surface (docs/method.md §2.2, §2.4).
 
     Scalars for one surface; arrays of shape ``(T,)`` for a batch.
 

@@ -335,7 +335,7 @@ def feature_from_averages(K, G, first, warmup, theta1, theta2, maps=None):
 
 
 class VibrationFeature:
-    """Streaming vibration feature of seed 001 (SPEC §1), NumPy/SciPy reference.
+    """Streaming vibration feature of the vibration paper (docs/method.md §1), NumPy/SciPy reference.
 
     Per pixel: band-pass ``g`` of the brightness ``I``; ranges ``I_A``, ``g_A`` over the trailing
     ``n0`` frames; their trailing means ``K``, ``G`` over ``nf`` frames; vibration pixel

@@ -167,8 +167,8 @@ def test_vibration_table_has_seed_table1_layout():
     table = harness.vibration_table(run_doc).splitlines()
     assert table[0].split("|")[1:-1] == [" image size ", " 64×64 ", " 128×128 ", " 256×256 ", " 512×512 ",
                                          " 1024×1024 ", " 2048×2048 ", " 3000×3000 "]
-    assert table[-2].startswith("| ms/frame, seed 001") and "| 10.47 |" in table[-2] and "| 157.38 |" in table[-2]
-    assert table[-1].startswith("| frames/s, seed 001") and "| 96 |" in table[-1] and "| 6,143 |" in table[-1]
+    assert table[-2].startswith("| ms/frame, the vibration paper") and "| 10.47 |" in table[-2] and "| 157.38 |" in table[-2]
+    assert table[-1].startswith("| frames/s, the vibration paper") and "| 96 |" in table[-1] and "| 6,143 |" in table[-1]
     assert sum(line.startswith("| frames/s, taichi (vulkan") for line in table) == 1
     assert sum(line.startswith("| ms/frame, scipy (reference, CPU, beside cpu") for line in table) == 1
     assert sum(line.startswith("| ms/frame, scipy (reference, CPU, beside vulkan") for line in table) == 1

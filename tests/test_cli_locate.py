@@ -84,7 +84,7 @@ def test_locate_writes_track_summary_figures_video(fan_npy, tmp_path, capsys):
 
 
 def test_locate_multicopter_centroid_near_truth(tmp_path, capsys):
-    # seed 001 §4 parameters: 1000 fps, f0 = 80 +- 20 Hz, T0 = 1/f0, dTf = 44 ms, theta1 = 20, theta2 = 0.5
+    # the vibration paper §4 parameters: 1000 fps, f0 = 80 +- 20 Hz, T0 = 1/f0, dTf = 44 ms, theta1 = 20, theta2 = 0.5
     rc, _, _ = run_cli(["synth", "multicopter", "--out", tmp_path / "mc.npy", "--size", "96x128", "--frames", "260",
                         "--seed", "1"], capsys)
     assert rc == 0
@@ -96,7 +96,7 @@ def test_locate_multicopter_centroid_near_truth(tmp_path, capsys):
     det = tab["valid"] & (tab["count"] > 0)
     assert det.sum() > 100
     err_px = np.hypot(tab["cx"][det] - truth["cx"][det], tab["cy"][det] - truth["cy"][det])
-    assert np.median(err_px) < 3.0 and err_px.max() < 7.0  # seed 001 §4: within ~7 px
+    assert np.median(err_px) < 3.0 and err_px.max() < 7.0  # the vibration paper §4: within ~7 px
 
 
 def _fan_folder(d, n=40, odd=None, corrupt=None):

@@ -1,4 +1,4 @@
-"""VibrationLocalizer end to end on small synthetic fan scenes (seed 001 §3), and its validation."""
+"""VibrationLocalizer end to end on small synthetic fan scenes (the vibration paper §3), and its validation."""
 
 import numpy as np
 import pytest
@@ -11,7 +11,7 @@ FPS = 2000.0
 
 
 def paper_localizer(**kw):
-    """seed 001 §3.1 parameters: f0 = 110 +- 10 Hz, T0 = 9 ms, dTf = 36 ms, theta1 = 30, theta2 = 0.5."""
+    """the vibration paper §3.1 parameters: f0 = 110 +- 10 Hz, T0 = 9 ms, dTf = 36 ms, theta1 = 30, theta2 = 0.5."""
     args = dict(fps=FPS, f0=110.0, half_width=10.0, t0=0.009, dtf=0.036, theta1=30.0, theta2=0.5)
     args.update(kw)
     return VibrationLocalizer(**args)

@@ -87,7 +87,7 @@ def test_rgb_parity_and_channel_mean(rng, method, dtype):
         want = ref.match_template(img, tpl)
         _check_surface(got, want.shape)
         assert np.abs(got - want).max() <= PARITY
-        # the channel mean, as SPEC §2.1 says (not OpenCV's pooled 3-channel score)
+        # the channel mean, as docs/method.md §2.1 says (not OpenCV's pooled 3-channel score)
         per = np.mean([ref.match_template(np.ascontiguousarray(img[..., c]), np.ascontiguousarray(tpl[..., c]))
                        for c in range(3)], axis=0)
         assert np.abs(got - per).max() <= PARITY

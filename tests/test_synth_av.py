@@ -1,4 +1,4 @@
-"""Synthetic audio-visual sequences (seed 000 analogues): files, registration, determinism, CLI."""
+"""Synthetic audio-visual sequences (the fusion paper analogues): files, registration, determinism, CLI."""
 
 import json
 import os

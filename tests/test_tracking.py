@@ -1,4 +1,4 @@
-"""Template trackers, the chaotic-movement gate, fusion weights and the baselines (SPEC section 2).
+"""Template trackers, the chaotic-movement gate, fusion weights and the baselines (docs/method.md §2).
 
 Synthetic streams are built here with NumPy (small frames): a textured target on a faint noise
 background in the visible stream, a Gaussian blob of sound power in the acoustic stream.

@@ -1,4 +1,4 @@
-"""Acoustic images from microphone-array recordings (SPEC section 3).
+"""Acoustic images from microphone-array recordings (docs/method.md §3).
 
 * :class:`PinholeCamera` and :func:`focus_grid`: the direction of every acoustic pixel, so a map
   registers with the video frame.

@@ -1,6 +1,6 @@
 """``vibrotrack demo``: the whole vibration-localisation job on a built-in synthetic scene.
 
-Renders a 192x192, 2000 fps, 0.5 s scene (seed 001 §3.1, §3.6): a 3-blade fan at 37 rps (111 Hz
+Renders a 192x192, 2000 fps, 0.5 s scene (the vibration paper §3.1, §3.6): a 3-blade fan at 37 rps (111 Hz
 flicker) moving left and right over a wallpaper of blade shapes, with distractor fans at 44 and
 26 rps; runs ``locate`` with f0 = 110 +- 10 Hz; writes the scene, track, summary, figures and the
 overlay video to ``--out`` (default ``./vibrotrack-demo``) and prints what it made and how close

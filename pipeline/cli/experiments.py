@@ -17,7 +17,7 @@ def register(sub):
     from vibrotrack.pipeline.cli import add_arch_argument
     from vibrotrack.pipeline.experiments import EXPERIMENTS
 
-    p = sub.add_parser("experiments", help="rerun the seed papers' experiments on synthetic scenes; write a report",
+    p = sub.add_parser("experiments", help="rerun the papers' experiments on synthetic scenes; write a report",
                        description="Rerun every experiment of both seed papers on synthetic analogues and write "
                                    "DIR/REPORT.md with tables and figures beside the papers' numbers.")
     p.add_argument("--only", nargs="+", metavar="NAME", choices=list(EXPERIMENTS),

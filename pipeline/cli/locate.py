@@ -20,7 +20,7 @@ def register(sub):
     from vibrotrack.pipeline.cli import add_arch_argument
 
     p = sub.add_parser(
-        "locate", help="vibration localisation in high-frame-rate video (seed 001)",
+        "locate", help="vibration localisation in high-frame-rate video (the vibration paper)",
         description="Band-pass every pixel around f0, compare the filtered and raw amplitudes, and report per "
                     "frame the number, centroid and box of the vibration pixels.")
     p.add_argument("input", help="video file, image folder (png/tif/bmp), .npy, .npz, or Photron .cih/.cihx/.mraw")

@@ -1,6 +1,6 @@
 """``vibrotrack synth KIND``: synthetic scenes with known truth.
 
-``fan`` and ``multicopter`` (high-frame-rate scenes of seed 001, :mod:`vibrotrack.pipeline.synth.hfr`)
+``fan`` and ``multicopter`` (high-frame-rate scenes of the vibration paper, :mod:`vibrotrack.pipeline.synth.hfr`)
 write ``--out FILE.npy`` frames ``(T, H, W)`` uint8, ``FILE.csv`` (``frame,cx,cy``) and ``FILE.json``
 (the parameters); the same ``--seed`` gives the same files. The audio-visual kinds (``av-drone``,
 ``av-speaker``, ``av-motorbike``) come from :mod:`vibrotrack.pipeline.synth.av` when it is installed.
@@ -58,7 +58,7 @@ def register(sub):
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
 
-    f = kinds.add_parser("fan", help="rotating fans at 2000 fps (seed 001 §3)")
+    f = kinds.add_parser("fan", help="rotating fans at 2000 fps (the vibration paper §3)")
     _common(f, (128, 128), 2000.0, 0.3)
     f.add_argument("--rps", type=float, default=37.0, help="target fan revolutions per second (default 37)")
     f.add_argument("--blades", type=int, default=3, help="blades per fan (default 3)")
@@ -75,7 +75,7 @@ def register(sub):
     f.add_argument("--motion-period", type=float, default=1.5, help="period of the motions, s (default 1.5)")
     f.set_defaults(func=run_fan)
 
-    m = kinds.add_parser("multicopter", help="flying quadcopter at 1000 fps over a cluttered scene (seed 001 §4)")
+    m = kinds.add_parser("multicopter", help="flying quadcopter at 1000 fps over a cluttered scene (the vibration paper §4)")
     _common(m, (192, 192), 1000.0, 0.5)
     m.add_argument("--background", choices=["trees-and-building", "walking-persons", "black"],
                    default="trees-and-building")

@@ -67,7 +67,7 @@ PAPER = {
     },
 }
 
-#: Fan parameters of SPEC §1 (seed 001 §3) and multicopter parameters (§4).
+#: Fan parameters of docs/method.md §1 (the vibration paper §3) and multicopter parameters (§4).
 FAN_PARAMS = dict(fps=2000.0, f0=110.0, half_width=10.0, t0=0.009, dtf=0.036, theta1=30.0, theta2=0.5)
 MC_PARAMS = dict(fps=1000.0, f0=80.0, half_width=20.0, t0=None, dtf=0.044, theta1=20.0, theta2=0.5)
 #: Butterworth order of the localiser (2 sections: 4 poles; the paper's "p = 4").
@@ -397,7 +397,7 @@ def _sweep_experiment(cfg, out, name, title, section, values, scene_fn, xlabel, 
         if kept:
             strips.append(kept)
             labels.append(label_fn(v))
-    figs = [_sweep_figure(out / f"{name}.png", f"seed 001 {section} ({title}), ours", list(values), xlabel, rows,
+    figs = [_sweep_figure(out / f"{name}.png", f"the vibration paper {section} ({title}), ours", list(values), xlabel, rows,
                           size_key, size_label, [r["expected"] for r in rows], PAPER[paper_key].get("ratio"), logx),
             _strip_figure(out / f"{name}_maps.png", f"{title}: input, K, G, G/K, V", labels, strips)]
     csvf = _write_csv(out / f"{name}.csv", rows)
@@ -535,7 +535,7 @@ def exp_rotation(cfg, out):
     b.set_title("(b) number of extracted pixels", fontsize=9)
     for ax in (a, b):
         ax.grid(alpha=0.3)
-    fig.suptitle("seed 001 §3.5 (rotation speed, band selectivity), ours", fontsize=10)
+    fig.suptitle("the vibration paper §3.5 (rotation speed, band selectivity), ours", fontsize=10)
     fig.tight_layout()
     figs = [_savefig(fig, out / "rotation.png"),
             _strip_figure(out / "rotation_maps.png", "rotation speed: input, K, G, G/K, V", labels, strips)]
@@ -633,7 +633,7 @@ def _moving_experiment(cfg, out, name, section, title, moving_fan):
     b.set_title("(b) number of extracted pixels and speed", fontsize=9)
     for ax in (a, b):
         ax.grid(alpha=0.3)
-    fig.suptitle(f"seed 001 {section} ({title}), ours", fontsize=10)
+    fig.suptitle(f"the vibration paper {section} ({title}), ours", fontsize=10)
     fig.tight_layout()
     figs = [_savefig(fig, out / f"{name}.png")]
     if panels:
@@ -794,7 +794,7 @@ def _mc_experiment(cfg, out, name, background, people):
     figs = []
     ttab = {"time_s": times, "cx": table["cx"], "cy": table["cy"], "valid": valid, "count": table["count"]}
     timeseries(ttab, out / f"{name}_xy.png", truth={"time_s": times, "cx": truth["cx"], "cy": truth["cy"]},
-               title=f"seed 001 §4 ({background}): centroid vs truth, extracted pixels (ours)")
+               title=f"the vibration paper §4 ({background}): centroid vs truth, extracted pixels (ours)")
     figs.append(f"{name}_xy.png")
     trajectory(ttab, frames[0], out / f"{name}_trajectory.png", truth={"cx": truth["cx"], "cy": truth["cy"]},
                title=f"xy trajectory over frame 0 ({background})")
@@ -866,7 +866,7 @@ def _mc_experiment(cfg, out, name, background, people):
           f"{', '.join(_appearance_trackers()) or 'none'} (KCF, TLD, MedianFlow and Boosting need opencv-contrib, "
           "not installed). Beyond the paper (ours): `vibration trimmed centroid` is the mean of the vibration pixels "
           "within 32 px of their per-axis median (it ignores a minority of stray pixels far from the target); `vtm`, `vibration-tm` and "
-          "`fusion visible+vibration` are seed 000's template matching on the gray frames, on the vibration map G, "
+          "`fusion visible+vibration` are the fusion paper's template matching on the gray frames, on the vibration map G, "
           "and the two fused (N-modality fusion with the vibration map).", "",
           _table(["tracker", "median error [px]", "final error [px]", "lost (fraction of frames)", "mean IoU",
                   "success AUC", "precision@20"],
@@ -907,7 +907,7 @@ def exp_multicopter_people(cfg, out):
     return _mc_experiment(cfg, out, "multicopter-people", "walking-persons", people=4)
 
 
-# --------------------------------------------------------------------------- seed 000: audio-visual fusion
+# --------------------------------------------------------------------------- the fusion paper: audio-visual fusion
 AV_TRACKERS = ("fusion", "vtm", "vpf", "mil", "camshift")
 
 
@@ -956,7 +956,7 @@ def _av_one(cfg, kind, work, out, names):
     from vibrotrack.pipeline.fusion.alignment import AlignedStream
     from vibrotrack.pipeline.io.maps import MapStream
     from vibrotrack.pipeline.fusion.baselines import make_tracker
-    from vibrotrack.pipeline.cli.track import track_streams
+    from vibrotrack.pipeline.fusion.run import track_streams
     from vibrotrack.pipeline.fusion.figures import plot_error_per_frame, plot_fmv_per_frame, plot_weights
     from vibrotrack.pipeline.fusion.metrics import box_metrics
     from vibrotrack.pipeline.io.boxes import read_boxes
@@ -1015,7 +1015,7 @@ def _av_one(cfg, kind, work, out, names):
     variants = _fusion_variants(fus, g) if cfg.fusion_variants else None
     base = kind.replace("av-", "")
     plot_error_per_frame({k: v["per_frame_rspev"] for k, v in res.items()}, out / f"av_{base}_rspev.png",
-                         title=f"{kind}: top-left corner error per frame (cf. seed 000 Fig. 3 / 5a)")
+                         title=f"{kind}: top-left corner error per frame (cf. the fusion paper Fig. 3 / 5a)")
     plot_fmv_per_frame({k: v["per_frame_fmv"] for k, v in res.items()}, out / f"av_{base}_fmv.png")
     plot_weights(wts, res["fusion"]["weight_names"], out / f"av_{base}_weights.png")
     figs = [f"av_{base}_rspev.png", f"av_{base}_fmv.png", f"av_{base}_weights.png"]
@@ -1036,7 +1036,7 @@ def exp_av(cfg, out):
         from vibrotrack.pipeline.synth import av as synth_av  # noqa: F401
     except ImportError as exc:
         msg = f"Skipped: the synthetic audio-visual sequences (pipeline/synth_av.py) are not available ({exc})."
-        return {"name": "av", "section": "seed 000", "title": "audio-visual fusion", "skipped": msg, "figures": [],
+        return {"name": "av", "section": "the fusion paper", "title": "audio-visual fusion", "skipped": msg, "figures": [],
                 "markdown": msg}
     import shutil
     import tempfile
@@ -1075,7 +1075,7 @@ def exp_av(cfg, out):
                + "; ".join(f"{k}: `{v}`" for k, v in failed.items()), ""]
     if not seqs:
         md.append("No sequence could be tracked.")
-        return {"name": "av", "section": "seed 000", "title": "audio-visual fusion", "failed": failed,
+        return {"name": "av", "section": "the fusion paper", "title": "audio-visual fusion", "failed": failed,
                 "figures": figs, "markdown": "\n".join(md)}
     label = {"fusion": "PAVF (fusion)", "vtm": "VTM", "vpf": "VPF", "mil": "MIL", "camshift": "CamShift"}
     order = list(results[seqs[0]])
@@ -1153,7 +1153,7 @@ def exp_av(cfg, out):
                       "The paper's rule is the best of those tried." if best_v.startswith("paper") else
                       f"The gain, {gain:.2f} px, is under 1 px: no variant helps measurably here." if gain < 1.0 else
                       f"A gain of {gain:.2f} px, measured on these synthetic sequences only; not a general result."))
-    return {"name": "av", "section": "seed 000", "title": "audio-visual fusion (Tables 3-4)",
+    return {"name": "av", "section": "the fusion paper", "title": "audio-visual fusion (Tables 3-4)",
             "results": results, "variants": variants, "sequences": extra, "failed": failed, "figures": figs,
             "markdown": "\n".join(md)}
 
@@ -1254,7 +1254,7 @@ def _merge_previous(out, cfg, results, timings):
 
 def write_report(out, cfg, results, env, wall_s, timings=None):
     """``REPORT.md`` from the experiments' results."""
-    lines = ["# vibrotrack: the seed papers' experiments on synthetic analogues", "",
+    lines = ["# vibrotrack: the papers' experiments on synthetic analogues", "",
              f"Generated by `vibrotrack experiments` (configuration `{cfg.name}`) on {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}. "
              f"Wall time {wall_s / 60:.1f} min"
              + (f" (summed over two runs: {', '.join(env['sections_from_previous_run'])} from an earlier run of the "
@@ -1272,14 +1272,14 @@ def write_report(out, cfg, results, env, wall_s, timings=None):
               + (f", rotation at {', '.join(str(v) for v in cfg.rps)} rps" if tuple(cfg.rps) != tuple(range(26, 45)) else "")
               + "), not the full one; `vibrotrack experiments --out DIR` runs the full one."), "",
              "Every number and figure below is measured by the command; only the papers' numbers (from "
-             "SPEC.md and the seed papers) are typed in. **The scenes are synthetic analogues rendered by "
+             "SPEC.md and the papers) are typed in. **The scenes are synthetic analogues rendered by "
              "`pipeline/synth_hfr.py` and `pipeline/synth_av.py`, not the papers' footage**: where our numbers "
              "differ from the papers', that is the first reason, and the text says so where the cause is known.", "",
              f"Frames: fans {cfg.fan_size}x{cfg.fan_size} (the paper: 512x512) for {cfg.fan_duration:g} s per setting "
              f"(moving scenes {cfg.moving_duration:g} s), multicopter {cfg.mc_size}x{cfg.mc_size} for "
              f"{cfg.mc_duration:g} s (the paper: 512x512, 15 s): reduced to fit the run time, so pixel counts are "
              "smaller than the paper's by about the square of the size ratio.", "",
-             "Feature parameters (SPEC §1): fans fs 2000, f0 110, hw 10, T0 9 ms, dTf 36 ms, theta1 30, theta2 0.5; "
+             "Feature parameters (docs/method.md §1): fans fs 2000, f0 110, hw 10, T0 9 ms, dTf 36 ms, theta1 30, theta2 0.5; "
              "multicopter fs 1000, f0 80, hw 20, T0 1/f0, dTf 44 ms, theta1 20, theta2 0.5; Butterworth band-pass of "
              f"order {FILTER_ORDER} (2 second-order sections). K, G and G/K are averaged over the extracted pixels "
              f"on the target (a disc around the true fan) at {cfg.n_maps} frames after the warm-up; 'px elsewhere' "

@@ -4,7 +4,7 @@ Boxes are ``(x, y, w, h)`` with ``(x, y)`` the top-left corner, in pixels, conti
 coordinates: a box covers ``[x, x + w) x [y, y + h)`` and has area ``w * h`` (for integer boxes
 this equals the OTB toolkit's pixel-inclusive convention).
 
-Per frame (SPEC section 2), with ground truth ``G`` and estimate ``P``:
+Per frame (docs/method.md §2), with ground truth ``G`` and estimate ``P``:
 
 - RSPEV: Euclidean distance between the top-left corners of ``G`` and ``P``;
 - PV = area(G ∩ P) / area(P), RV = area(G ∩ P) / area(G), FMV = 2 PV RV / (PV + RV) (0 if both 0);

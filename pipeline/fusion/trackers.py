@@ -1,4 +1,4 @@
-"""Template-matching trackers and their fusion (SPEC section 2; seed paper 000).
+"""Template-matching trackers and their fusion (docs/method.md §2).
 
 :class:`TemplateTracker` tracks one image modality — visible RGB (the correlation is computed per
 channel and the three surfaces are averaged), an acoustic power map, a vibration map (``G/K`` or
@@ -52,7 +52,7 @@ UPDATE_POLICIES = ("fixed", "always", "score")
 
 
 def fusion_weights(stds, scores):
-    """Fusion weights from each modality's surface spread and peak score (SPEC section 2.4).
+    """Fusion weights from each modality's surface spread and peak score (docs/method.md §2.4).
 
     ``w_i = sigma_i * max(S_i, 0) / sum_j sigma_j * max(S_j, 0)``; equal weights ``1/N`` where the
     denominator is 0 (all surfaces flat, or no positive score). For two modalities this is the
@@ -391,7 +391,7 @@ class TemplateTracker:
 
 
 class FusionTracker:
-    """Fusion of pixel-aligned template trackers (SPEC section 2.4), for 1..N modalities.
+    """Fusion of pixel-aligned template trackers (docs/method.md §2.4), for 1..N modalities.
 
     Parameters
     ----------

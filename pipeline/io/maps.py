@@ -1,6 +1,6 @@
 """Acoustic (and other map) inputs of the fusion tracker.
 
-An acoustic camera gives maps of sound power registered with the video's pixels (SPEC section 3),
+An acoustic camera gives maps of sound power registered with the video's pixels (docs/method.md §3),
 usually coarser and slower than the video (for example 36 x 48 maps at 12 fps against 640 x 480
 video at 15-30 fps). :func:`load_maps` reads them into a :class:`MapStream` ``(Ta, h, w)`` float32.
 

@@ -1,7 +1,7 @@
 """One recording split over Dask workers: spatial tiles of the vibration feature, and correlation
 surfaces of many frames in parallel.
 
-The vibration feature (SPEC §1) is independent per pixel: the band-pass state and both moving
+The vibration feature (docs/method.md §1) is independent per pixel: the band-pass state and both moving
 windows belong to one pixel's time series. A frame can therefore be cut into rectangular tiles,
 each tile streamed through its own :class:`vibrotrack.kernels.VibrationFeature` on any worker,
 and the per-frame reductions combined afterwards:
@@ -23,7 +23,7 @@ fields when the result carries them, else recovered from ``cx * count``. The rec
 ``rint(cx * count)`` is within 2**-2 of ``s``; the code checks both the bound and that the
 recovered sum reproduces ``cx`` exactly, and raises rather than return an inexact result.
 
-The correlation surfaces of a fixed template (SPEC §2.5, the paper's default) do not depend on the
+The correlation surfaces of a fixed template (docs/method.md §2.5, the paper's default) do not depend on the
 tracker's state, so :func:`surfaces_parallel` computes them for blocks of frames on the workers;
 the chaotic-movement gate and the fusion, which are sequential, run afterwards on the results.
 """

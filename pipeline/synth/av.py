@@ -1,4 +1,4 @@
-"""Synthetic audio-visual sequences like seed 000's three (SPEC section 2).
+"""Synthetic audio-visual sequences like the fusion paper's three (docs/method.md §2).
 
 :func:`make_av_sequence` writes, for ``kind`` in :data:`KINDS`:
 
@@ -650,9 +650,9 @@ def register(kinds):
     """Add ``av-drone``, ``av-speaker``, ``av-motorbike`` to ``vibrotrack synth``'s sub-parsers."""
     from vibrotrack.pipeline.cli import add_arch_argument
 
-    helps = {"av-drone": "drone in a reverberant room, propellers the only sound (seed 000 seq. 1)",
-             "av-speaker": "speaker's face among other talking people, occlusions (seed 000 seq. 2)",
-             "av-motorbike": "small far motorbike behind trees, wind and traffic (seed 000 seq. 3)"}
+    helps = {"av-drone": "drone in a reverberant room, propellers the only sound (the fusion paper seq. 1)",
+             "av-speaker": "speaker's face among other talking people, occlusions (the fusion paper seq. 2)",
+             "av-motorbike": "small far motorbike behind trees, wind and traffic (the fusion paper seq. 3)"}
     for kind in KINDS:
         p = kinds.add_parser(kind, help=helps[kind], description=f"Write the synthetic audio-visual sequence {kind}: "
                              "visible.npy, acoustic.npy, signals.npy, geometry.xml, groundtruth.txt, meta.json.")

@@ -1,4 +1,4 @@
-"""Synthetic high-frame-rate scenes with a known truth: rotating fans (seed 001 §3) and a multicopter (§4).
+"""Synthetic high-frame-rate scenes with a known truth: rotating fans (the vibration paper §3) and a multicopter (§4).
 
 Two entry points, both vectorised with NumPy (frames are rendered in batches, fans only inside their
 bounding boxes):
@@ -194,7 +194,7 @@ def _smooth_texture(rng, H, W, scale, lo=40.0, hi=190.0):
 
 
 def _wallpaper(rng, H, W, radius, blades, duty, hub, level, paper_level, spacing=2.6):
-    """Static blade shapes like the fan, on a grid with random rotations (seed 001 §3.6)."""
+    """Static blade shapes like the fan, on a grid with random rotations (the vibration paper §3.6)."""
     img = np.full((H, W), float(paper_level))
     step = spacing * radius
     ny, nx = int(H // step) + 2, int(W // step) + 2
@@ -301,7 +301,7 @@ def _scaled(fan, scale, cx0, cy0):
 
 
 def fan_scene_defaults(size):
-    """The three fans of seed 001 §3.1 laid out for a frame ``size``: centre target at 37 rps,
+    """The three fans of the vibration paper §3.1 laid out for a frame ``size``: centre target at 37 rps,
     distractors at 44 rps (left) and 26 rps (right); all 3 blades."""
     H, W = _check_size(size)
     r = 0.09 * min(H, W)
@@ -314,13 +314,13 @@ def render_fan_scene(size=(128, 128), fps=2000.0, duration=0.3, *, n_frames=None
                      background="black", background_level=None, background_motion=None,
                      brightness=1.0, blur_sigma=0.0, scale=1.0, noise=1.0, supersample=2,
                      exposure=0.5, exposure_samples=2, seed=0, batch=32, out=None):
-    """Render rotating fans (seed 001 §3).
+    """Render rotating fans (the vibration paper §3).
 
     Parameters
     ----------
     size : int or (H, W)
     fps : float
-        Frame rate (seed 001: 2000).
+        Frame rate (the vibration paper: 2000).
     duration : float
         Seconds (ignored when ``n_frames`` is given).
     fans : list of Fan or dict, optional
@@ -330,7 +330,7 @@ def render_fan_scene(size=(128, 128), fps=2000.0, duration=0.3, *, n_frames=None
         Gray level of a black background / the wallpaper's paper.
     background_motion : None or path spec (see :class:`Fan`)
         Offset (px) of the background over time, e.g. ``{"kind": "sine", "amplitude": (20, 0),
-        "period_s": 1.5}`` (seed 001 §3.7).
+        "period_s": 1.5}`` (the vibration paper §3.7).
     brightness : float
         Gain (aperture): 1 = nominal; > 1 can saturate.
     blur_sigma : float
@@ -504,13 +504,13 @@ def render_multicopter_scene(size=(192, 192), fps=1000.0, duration=0.5, *, n_fra
                              people=4, person_height=None, walk_speed=None, swing_hz=1.8,
                              brightness=1.0, blur_sigma=0.0, scale=1.0, noise=1.5, supersample=2,
                              exposure=0.5, exposure_samples=2, seed=0, batch=32, out=None):
-    """Render a flying quadcopter over a cluttered moving background (seed 001 §4).
+    """Render a flying quadcopter over a cluttered moving background (the vibration paper §4).
 
     Parameters
     ----------
     size : int or (H, W)
     fps : float
-        Frame rate (seed 001: 1000).
+        Frame rate (the vibration paper: 1000).
     duration : float
     body : (w, h)
         Body size in px (dark).
@@ -525,7 +525,7 @@ def render_multicopter_scene(size=(192, 192), fps=1000.0, duration=0.5, *, n_fra
     blade_duty : float
         Angular fraction of a blade period each blade covers.
     path : None or path spec
-        Flight path of the body centre; default: the left-right sweep with a climb of seed 001
+        Flight path of the body centre; default: the left-right sweep with a climb of the vibration paper
         §4.1 (right and left twice in 15 s, at most ~0.25 W px/s).
     background : "trees-and-building" or "walking-persons" or "black"
         ``walking-persons`` adds more people; both have swaying trees.
@@ -558,7 +558,7 @@ def render_multicopter_scene(size=(192, 192), fps=1000.0, duration=0.5, *, n_fra
     rng = np.random.default_rng(seed)
     s = float(scale)
     if path is None:
-        # seed 001 §4.1: right and left twice in 15 s with a climb; at most ~0.25 W per second
+        # the vibration paper §4.1: right and left twice in 15 s with a climb; at most ~0.25 W per second
         path_spec = None
         xs = (0.5 + 0.3 * np.sin(2 * np.pi * times / 7.5 + 0.4)) * W
         ys = (0.45 - 0.1 * np.sin(2 * np.pi * times / 15.0) + 0.05 * np.sin(2 * np.pi * times / 3.75)) * H

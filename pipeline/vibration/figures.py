@@ -1,7 +1,7 @@
-"""Figures in the style of seed 001, from a :class:`~vibrotrack.pipeline.vibration.localizer.LocalizationResult`.
+"""Figures in the style of the vibration paper, from a :class:`~vibrotrack.pipeline.vibration.localizer.LocalizationResult`.
 
 * :func:`panel_grid` — one column per chosen frame, rows (a) input, (b) K, (c) G, (d) G/K, (e) V
-  (seed 001 Figures 4, 6, 8, 10, 12, 15, 17, 19, 21);
+  (the vibration paper Figures 4, 6, 8, 10, 12, 15, 17, 19, 21);
 * :func:`timeseries` — x, y of the centroid and the pixel count against time (Figures 16, 18, 20a);
 * :func:`trajectory` — the xy trajectory over the first frame (Figures 20b, 22b);
 * :class:`OverlayVideo` — the input with the box and centroid of the detections, via

@@ -1,4 +1,4 @@
-"""Vibration localisation in physical units (SPEC §1, seed 001), streamed through the kernels.
+"""Vibration localisation in physical units (docs/method.md §1), streamed through the kernels.
 
 >>> loc = VibrationLocalizer(fps=2000, f0=110, half_width=10)          # doctest: +SKIP
 >>> res = loc.run("fan.npy", chunk=256)
@@ -152,11 +152,11 @@ class VibrationLocalizer:
     dtf : float, optional
         Averaging window (s) for ``K`` and ``G``; default ``4/f0``. ``round(dtf * fps)`` >= 1.
     theta1 : float
-        Amplitude threshold on ``K`` in gray levels of the input (>= 0). Default 20 (seed 001
+        Amplitude threshold on ``K`` in gray levels of the input (>= 0). Default 20 (the vibration paper
         used 30 for its fans, 20 for the multicopter).
     theta2 : float
         Threshold on ``G / K`` in [0, 2] (a band-limited square-wave flicker gives up to
-        ``4/pi``); default 0.5 as in seed 001.
+        ``4/pi``); default 0.5 as in the vibration paper.
     sos : array_like (n, 6), optional
         Use this filter instead of the Butterworth design (``f0``/``half_width`` still set the
         default windows and are still checked).
