@@ -2,6 +2,10 @@
 
 The arch comes from ``VIBROTRACK_ARCH`` (default ``cpu``); README's test command runs the suite once
 per arch, in separate processes, because Taichi cannot re-initialise safely in one.
+
+Where the arch does not start on this machine (no Vulkan driver, say), every test is skipped with
+one reason, so the command passes on any fresh machine; with ``VIBROTRACK_REQUIRE_ARCH=1`` (CI sets
+it) the run fails instead, so CI cannot pass without running the suite on that arch.
 """
 
 import os
@@ -10,10 +14,35 @@ import numpy as np
 import pytest
 
 ARCH = os.environ.get("VIBROTRACK_ARCH", "cpu").strip().lower() or "cpu"
+#: Set to 1 to fail, not skip, when ARCH does not start here.
+REQUIRE_ENV = "VIBROTRACK_REQUIRE_ARCH"
+_INSTALL_HINT = {"vulkan": "; install mesa-vulkan-drivers libvulkan1 to run this half"}
 
 
 def pytest_report_header(config):
     return f"vibrotrack arch: {ARCH}"
+
+
+def _arch_unavailable_reason():
+    """None where ARCH starts here, else the one reason every test is skipped for."""
+    if ARCH == "cpu":
+        return None
+    from vibrotrack.kernels import probe_archs
+
+    if ARCH in ("auto", "gpu") or probe_archs((ARCH,)).get(ARCH):
+        return None
+    return f"{ARCH} is not available here{_INSTALL_HINT.get(ARCH, '')}"
+
+
+def pytest_collection_modifyitems(config, items):
+    reason = _arch_unavailable_reason()
+    if reason is None:
+        return
+    if os.environ.get(REQUIRE_ENV, "").strip() not in ("", "0"):
+        raise pytest.UsageError(f"{reason} ({REQUIRE_ENV} is set, so this half must run)")
+    skip = pytest.mark.skip(reason=reason)
+    for item in items:
+        item.add_marker(skip)
 
 
 @pytest.fixture(scope="session", autouse=True)
