@@ -2,7 +2,7 @@
 
 An MRAW recording is two files: a header (``NAME.cih``: ``Key : Value`` text lines, or
 ``NAME.cihx``: an XML document ``<cih>...</cih>`` inside a small binary wrapper) and the raw frames
-(``NAME.mraw``), frame after frame with no padding, row-major, monochrome:
+(``NAME.mraw``), frame after frame with no padding, row-major, one value per pixel:
 
 * 8 bit: one byte per pixel;
 * 16 bit: little-endian ``uint16`` per pixel (an ``EffectiveBit Depth`` below 16 with
@@ -10,8 +10,13 @@ An MRAW recording is two files: a header (``NAME.cih``: ``Key : Value`` text lin
 * 12 bit: packed big-endian, two pixels in three bytes: ``p0 = b0 << 4 | b1 >> 4``,
   ``p1 = (b1 & 0x0F) << 8 | b2``.
 
-Only monochrome recordings are read (colour MRAW stores raw Bayer data, which this reader does not
-demosaic: it says so). pyMRAW (GPL) is not used.
+``Color Type : Mono`` recordings are gray. ``Color Type : Raw`` recordings hold the sensor's Bayer
+mosaic, one colour per pixel; the pattern comes from the header's ``Bayer Pattern`` entry (CIHX:
+``imageDataInfo/colorInfo/bayerPattern``), one of RGGB, BGGR, GRBG, GBRG, or from the reader's
+``bayer=`` argument, and :mod:`.cfa` demosaics the frames to luminance (``raw=True`` keeps the
+mosaic plane). Interpolated colour (``Color Type : Color``) is refused. Every header field used is
+validated; an error names the file and the key. pyMRAW (GPL) is not used; ``tests/test_sources.py``
+checks this reader bit-exact against it on a real recording.
 
 The frames are memory-mapped: reading frame ``i`` touches only its bytes. A file shorter than the
 header's frame count is reported when the first missing frame is read, naming that frame.
@@ -44,6 +49,7 @@ class MrawHeader:
     effective_side: str  # "Lower" or "Higher"
     mono: bool
     raw: dict
+    pattern: str | None = None  # Bayer pattern of a Raw colour recording
 
     @property
     def frame_bytes(self):
@@ -87,6 +93,7 @@ def _cihx_xml(path):
         "Image Height": find("imageDataInfo/resolution/height"),
         "Color Bit": find("imageDataInfo/colorInfo/bit"),
         "Color Type": find("imageDataInfo/colorInfo/type"),
+        "Bayer Pattern": find("imageDataInfo/colorInfo/bayerPattern"),
         "EffectiveBit Depth": find("imageDataInfo/effectiveBit/depth"),
         "EffectiveBit Side": find("imageDataInfo/effectiveBit/side"),
         "File Format": find("imageFileInfo/fileFormat"),
@@ -94,8 +101,14 @@ def _cihx_xml(path):
     return {k: v for k, v in raw.items() if v is not None}
 
 
-def read_header(path):
-    """Parse a ``.cih`` or ``.cihx`` header.
+def read_header(path, bayer=None):
+    """Parse and validate a ``.cih`` or ``.cihx`` header.
+
+    Parameters
+    ----------
+    path : path
+    bayer : str, optional
+        Bayer pattern of a Raw colour recording; overrides the header's ``Bayer Pattern``.
 
     Returns
     -------
@@ -104,20 +117,28 @@ def read_header(path):
     Raises
     ------
     InputError
-        Missing file, missing keys, unsupported bit depth or colour recordings.
+        Missing file, missing or malformed keys, unsupported bit depth, colour recordings without a
+        pattern, interpolated colour.
     """
+    from vibrotrack.pipeline.io.cfa import check_pattern
+
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputError(f"{path}: no such header file")
     raw = _cihx_xml(path) if path.lower().endswith(".cihx") else _cih_text(path)
 
-    def need(key, conv):
+    def need(key, conv, default=None):
         if key not in raw:
+            if default is not None:
+                return default
             raise InputError(f"{path}: header has no '{key}' entry")
         try:
-            return conv(re.split(r"\s+", raw[key])[0])
-        except ValueError:
+            value = conv(re.split(r"\s+", raw[key])[0])
+        except (ValueError, IndexError):
             raise InputError(f"{path}: header entry '{key}' is not a number: {raw[key]!r}") from None
+        if not np.isfinite(value):
+            raise InputError(f"{path}: header entry '{key}' is not a finite number: {raw[key]!r}")
+        return value
 
     fps = need("Record Rate(fps)", float)
     width = need("Image Width", int)
@@ -127,17 +148,32 @@ def read_header(path):
     fmt = raw.get("File Format", "MRaw")
     if fmt.lower() != "mraw":
         raise InputError(f"{path}: header describes file format {fmt!r}; only MRaw is read")
-    ctype = raw.get("Color Type", "Mono")
-    mono = ctype.lower().startswith("mono")
-    if not mono:
-        raise InputError(f"{path}: colour type {ctype!r}: only monochrome MRAW is read (colour MRAW holds raw Bayer data)")
     if bits not in (8, 12, 16):
-        raise InputError(f"{path}: {bits}-bit pixels; expected 8, 12 or 16")
-    eff = int(raw.get("EffectiveBit Depth", bits).split()[0]) if "EffectiveBit Depth" in raw else bits
-    side = raw.get("EffectiveBit Side", "Lower")
-    if width < 1 or height < 1 or n_frames < 1 or fps <= 0:
-        raise InputError(f"{path}: header gives {width}x{height} pixels, {n_frames} frames at {fps} fps; expected positive values")
-    return MrawHeader(fps, width, height, n_frames, bits, eff, side, mono, raw)
+        raise InputError(f"{path}: header entry 'Color Bit' is {bits}; expected 8, 12 or 16")
+    for key, value in (("Record Rate(fps)", fps), ("Image Width", width), ("Image Height", height),
+                       ("Total Frame", n_frames)):
+        if value <= 0:
+            raise InputError(f"{path}: header entry '{key}' is {value}; expected a positive value")
+    eff = need("EffectiveBit Depth", int, default=bits)
+    if not 1 <= eff <= 16 or (bits == 16 and eff > 16):
+        raise InputError(f"{path}: header entry 'EffectiveBit Depth' is {eff}; expected 1 to 16")
+    side = raw.get("EffectiveBit Side", "Lower").strip()
+    if side.lower() not in ("lower", "higher"):
+        raise InputError(f"{path}: header entry 'EffectiveBit Side' is {side!r}; expected Lower or Higher")
+    ctype = raw.get("Color Type", "Mono").strip()
+    mono = ctype.lower().startswith("mono")
+    pattern = None
+    if not mono:
+        if ctype.lower() != "raw":
+            raise InputError(f"{path}: header entry 'Color Type' is {ctype!r}: interpolated colour MRAW is not read "
+                             "(expected Mono or Raw)")
+        given = bayer if bayer is not None else raw.get("Bayer Pattern")
+        if not given:
+            raise InputError(f"{path}: a Raw (Bayer) recording whose header has no 'Bayer Pattern' entry; set it "
+                             "with open_source(..., bayer='RGGB') or add a line 'Bayer Pattern : RGGB' "
+                             "(or BGGR, GRBG, GBRG) to the header")
+        pattern = check_pattern(given, f"{path}: 'Bayer Pattern'" if bayer is None else path)
+    return MrawHeader(fps, width, height, n_frames, bits, eff, side, mono, raw, pattern)
 
 
 def unpack12(packed, n_pixels):
@@ -172,10 +208,15 @@ class MrawFile:
     header_path : path
         ``.cih`` or ``.cihx``; the frames are in the ``.mraw`` file of the same stem (or
         ``mraw_path``).
+    bayer : str, optional
+        Bayer pattern of a Raw colour recording whose header has none.
+    raw : bool
+        Raw colour recordings: ``True`` keeps the mosaic plane, ``False`` demosaics to luminance.
     """
 
-    def __init__(self, header_path, mraw_path=None):
-        self.header = h = read_header(header_path)
+    def __init__(self, header_path, mraw_path=None, bayer=None, raw=False):
+        self.header = h = read_header(header_path, bayer=bayer)
+        self.raw = bool(raw)
         self.header_path = os.fspath(header_path)
         self.path = os.fspath(mraw_path) if mraw_path else os.path.splitext(self.header_path)[0] + ".mraw"
         if not os.path.isfile(self.path):
@@ -186,13 +227,16 @@ class MrawFile:
         self.frames_in_file = size // h.frame_bytes
         self._map = np.memmap(self.path, dtype=np.uint8, mode="r") if size else np.zeros(0, np.uint8)
         self.dtype = np.dtype(np.uint8 if h.bits == 8 else np.uint16)
+        if h.pattern and not self.raw:
+            self.dtype = np.dtype(np.float32)
 
     @property
     def n_frames(self):
         return self.header.n_frames
 
     def read(self, start, stop):
-        """Frames ``start:stop`` as ``(T, H, W)`` uint8 (8 bit) or uint16 (12/16 bit)."""
+        """Frames ``start:stop`` as ``(T, H, W)`` uint8 (8 bit) or uint16 (12/16 bit); float32
+        luminance for a Raw colour recording read without ``raw=True``."""
         h = self.header
         if stop > self.frames_in_file:
             raise InputError(
@@ -212,13 +256,17 @@ class MrawFile:
             if n % 2:  # frames with an odd pixel count would straddle a byte: unpack frame by frame
                 raise InputError(f"{self.header_path}: 12-bit frames with an odd number of pixels are not supported")
             out = unpack12(chunk, T * n).reshape(T, h.height, h.width)
+        if h.pattern and not self.raw:
+            from vibrotrack.pipeline.io.cfa import demosaic_luminance
+
+            return demosaic_luminance(out, h.pattern)
         return out
 
     def close(self):
         self._map = None
 
 
-def write_mraw(stem, frames, fps, bits=None, header="cih", effective_bits=None):
+def write_mraw(stem, frames, fps, bits=None, header="cih", effective_bits=None, bayer=None):
     """Write ``(T, H, W)`` frames as ``stem.mraw`` plus a ``stem.cih`` or ``stem.cihx`` header.
 
     Parameters
@@ -229,6 +277,10 @@ def write_mraw(stem, frames, fps, bits=None, header="cih", effective_bits=None):
     bits : {8, 12, 16}, optional
         Default 8 for uint8 and 16 for uint16 frames.
     header : {"cih", "cihx"}
+    effective_bits : int, optional
+        ``EffectiveBit Depth`` (default ``bits``), with ``EffectiveBit Side : Lower``.
+    bayer : str, optional
+        Write a Raw colour recording: ``frames`` are the mosaic plane, this its pattern.
 
     Returns
     -------
@@ -251,9 +303,11 @@ def write_mraw(stem, frames, fps, bits=None, header="cih", effective_bits=None):
             raise ValueError(f"bits must be 8, 12 or 16; got {bits}")
     entries = {
         "Record Rate(fps)": f"{fps:g}", "Total Frame": str(T), "Image Width": str(W), "Image Height": str(H),
-        "Color Type": "Mono", "Color Bit": str(bits), "File Format": "MRaw",
+        "Color Type": "Raw" if bayer else "Mono", "Color Bit": str(bits), "File Format": "MRaw",
         "EffectiveBit Depth": str(eff), "EffectiveBit Side": "Lower",
     }
+    if bayer:
+        entries["Bayer Pattern"] = bayer
     if header == "cih":
         path = stem + ".cih"
         with open(path, "w", encoding="utf-8") as fh:
@@ -269,7 +323,8 @@ def write_mraw(stem, frames, fps, bits=None, header="cih", effective_bits=None):
             f"<frameInfo><totalFrame>{T}</totalFrame><recordedFrame>{T}</recordedFrame></frameInfo>\n"
             "<imageDataInfo>"
             f"<resolution><width>{W}</width><height>{H}</height></resolution>"
-            f"<colorInfo><type>Mono</type><bit>{bits}</bit></colorInfo>"
+            f"<colorInfo><type>{entries['Color Type']}</type><bit>{bits}</bit>"
+            + (f"<bayerPattern>{bayer}</bayerPattern>" if bayer else "") + "</colorInfo>"
             f"<effectiveBit><depth>{eff}</depth><side>Lower</side></effectiveBit>"
             "</imageDataInfo>\n"
             "<imageFileInfo><fileFormat>MRaw</fileFormat></imageFileInfo>\n</cih>\n"

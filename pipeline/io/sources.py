@@ -1,4 +1,4 @@
-"""Frame sources: one interface over video files, image folders, ``.npy``/``.npz`` and Photron MRAW.
+"""Frame sources: one interface over video files, image folders, ``.npy``/``.npz``, Photron MRAW and Phantom cine.
 
 >>> with open_source("scene.npy", fps=2000) as src:          # doctest: +SKIP
 ...     for chunk in src.chunks(256):
@@ -10,13 +10,18 @@ the source's own dtype (uint8, uint16 or float32) — colour is converted to lum
 (gray sources repeated into three channels; uint16 scaled to 8 bits by their bit depth; float32
 clipped to 0..255). ``times`` are seconds, ``frame / fps`` (``NaN`` when the frame rate is unknown).
 
-Memory stays bounded by the chunk size: ``.npy`` files are memory-mapped, MRAW files too, videos and
-folders are decoded chunk by chunk. Bad input raises :class:`~vibrotrack.pipeline.errors.InputError`
+Memory stays bounded by the chunk size: ``.npy`` files are memory-mapped, MRAW and cine files too,
+videos and folders are decoded chunk by chunk. High-speed camera files are never handed to OpenCV
+(whose FFmpeg backend would decode a cine file to 8-bit BGR): a cine file is recognised by its
+``CI`` signature whatever its name, and a camera format read by nothing here is refused naming what
+reads it. Raw colour (Bayer) MRAW and cine frames are demosaiced and converted to luminance, or kept
+as the raw mosaic plane with ``raw=True``. Bad input raises :class:`~vibrotrack.pipeline.errors.InputError`
 naming the file and, when a source breaks part-way, the frame.
 
 The frame rate comes from ``fps=`` if given, else from the container (video: OpenCV's
-``CAP_PROP_FPS``; MRAW: the header's record rate; ``.npy``/``.npz``: a JSON file of the same stem
-with an ``"fps"`` entry, as ``vibrotrack synth`` writes), else it is ``None``.
+``CAP_PROP_FPS``; MRAW: the header's record rate; cine: the setup's frame rate; ``.npy``/``.npz``:
+a JSON file of the same stem with an ``"fps"`` entry, as ``vibrotrack synth`` writes), else it is
+``None``. A cine source's ``times`` are the header's per-frame timestamps, from its first frame.
 """
 
 from __future__ import annotations
@@ -31,8 +36,8 @@ import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
 
-__all__ = ["Chunk", "Source", "ArraySource", "FolderSource", "VideoSource", "MrawSource", "open_source",
-           "LossyCodecWarning", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS", "luminance"]
+__all__ = ["Chunk", "Source", "ArraySource", "FolderSource", "VideoSource", "MrawSource", "CineSource", "open_source",
+           "LossyCodecWarning", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS", "CAMERA_FORMATS", "luminance"]
 
 Chunk = namedtuple("Chunk", ["start", "frames", "times"])
 Chunk.__doc__ = """A run of consecutive frames: ``start`` (index of the first), ``frames``, ``times`` (s)."""
@@ -43,6 +48,11 @@ VIDEO_EXTENSIONS = (".avi", ".mp4", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".m
 _LOSSLESS_FOURCC = {"FFV1", "HFYU", "FFVH", "PNG ", "MPNG", "RAW ", "Y800", "GREY", "Y8  ", "Y16 ", "I420",
                     "IYUV", "YV12", "UYVY", "YUY2", "BGR ", "RGB ", "DIB ", "\x00\x00\x00\x00", "LAGS", "ZLIB",
                     "UTVD", "ULY0", "ULY2", "ULRG", "ULRA", "R210", "V210"}
+# High-speed camera formats no reader here reads exactly: extension -> what reads or converts them.
+CAMERA_FORMATS = {
+    ".raw": "a headerless raw dump: export it from the camera software as MRAW, cine or a TIFF folder",
+    ".seq": "a StreamPix/Norpix sequence: export it as a TIFF folder, or read it with pims and save .npy",
+}
 
 
 class LossyCodecWarning(UserWarning):
@@ -384,26 +394,14 @@ class VideoSource(Source):
             self._cap = None
 
 
-class MrawSource(Source):
-    """A Photron MRAW recording (see :mod:`vibrotrack.pipeline.io.mraw`)."""
-
-    def __init__(self, header_path, fps=None, gray=True, mraw_path=None):
-        super().__init__(gray)
-        from vibrotrack.pipeline.io.mraw import MrawFile
-
-        self._f = MrawFile(header_path, mraw_path)
-        h = self._f.header
-        self.path = os.fspath(header_path)
-        self.fps = _check_fps(fps, self.path) if fps is not None else h.fps
-        self.n_frames = h.n_frames
-        self.frame_shape = (h.height, h.width)
-        self.dtype = self._f.dtype
-        self.bit_depth = h.effective_bits if h.bits > 8 else 8
+class _CameraFileSource(Source):
+    """Frames of a memory-mapped camera file ``self._f`` (an MRAW or cine reader)."""
 
     def _read(self, start, stop):
         return self._f.read(start, stop)
 
     def _iter_native(self, size):
+        # a truncated file: the whole frames before the break come first, then the error
         for start in range(0, self.n_frames, size):
             stop = min(self.n_frames, start + size)
             have = self._f.frames_in_file
@@ -413,6 +411,69 @@ class MrawSource(Source):
 
     def close(self):
         self._f.close()
+
+
+class MrawSource(_CameraFileSource):
+    """A Photron MRAW recording (see :mod:`vibrotrack.pipeline.io.mraw`).
+
+    ``bayer`` sets the mosaic pattern of a raw colour recording whose header lacks it; ``raw=True``
+    keeps the mosaic plane instead of demosaicing it.
+    """
+
+    def __init__(self, header_path, fps=None, gray=True, mraw_path=None, bayer=None, raw=False):
+        super().__init__(gray)
+        from vibrotrack.pipeline.io.mraw import MrawFile
+
+        self._f = MrawFile(header_path, mraw_path, bayer=bayer, raw=raw)
+        h = self._f.header
+        self.path = os.fspath(header_path)
+        self.fps = _check_fps(fps, self.path) if fps is not None else h.fps
+        self.n_frames = h.n_frames
+        self.frame_shape = (h.height, h.width)
+        self.dtype = self._f.dtype
+        self.bit_depth = h.effective_bits if h.bits > 8 else 8
+
+
+class CineSource(_CameraFileSource):
+    """A Phantom cine recording (see :mod:`vibrotrack.pipeline.io.cine`).
+
+    ``times`` come from the header's per-frame timestamps (from the first saved frame);
+    :attr:`frame_numbers` are relative to the trigger. ``raw=True`` keeps the mosaic plane of a raw
+    colour recording instead of demosaicing it.
+    """
+
+    def __init__(self, path, fps=None, gray=True, raw=False):
+        super().__init__(gray)
+        from vibrotrack.pipeline.io.cine import CineFile
+
+        self._f = CineFile(path, raw=raw)
+        h = self._f.header
+        self.path = os.fspath(path)
+        self.fps = _check_fps(fps, self.path) if fps is not None else h.fps
+        self.n_frames = h.n_frames
+        self.frame_shape = (h.height, h.width)
+        self.dtype = self._f.dtype
+        self.bit_depth = h.bit_depth
+        self._header_times = fps is None
+
+    @property
+    def frame_numbers(self):
+        """``(n_frames,)`` frame numbers relative to the trigger (0: the trigger frame)."""
+        return self._f.header.frame_numbers
+
+    def _times(self, start, T):
+        if self._header_times:
+            return self._f.times[start:start + T].copy()
+        return super()._times(start, T)
+
+
+def _is_cine(path):
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError:
+        return False
+    return len(head) == 4 and head[:2] == b"CI" and int.from_bytes(head[2:], "little") == 44
 
 
 def _open_npy(path, fps, gray):
@@ -443,18 +504,24 @@ def _open_npz(path, fps, gray):
     return ArraySource(a, fps, gray, path=path)
 
 
-def open_source(path, fps=None, gray=True):
+def open_source(path, fps=None, gray=True, bayer=None, raw=False):
     """Open frames from ``path`` (or wrap an array).
 
     Parameters
     ----------
     path : str, os.PathLike or ndarray
         A video file, a folder of images, ``.npy``, ``.npz``, a Photron ``.cih``/``.cihx`` header
-        (or its ``.mraw``, whose header is looked for beside it), or an ndarray ``(T, H, W)``.
+        (or its ``.mraw``, whose header is looked for beside it), a Phantom ``.cine``, or an ndarray
+        ``(T, H, W)``.
     fps : float, optional
-        Frame rate; overrides what the container says.
+        Frame rate; overrides what the container says (and a cine file's timestamps).
     gray : bool
         ``True``: ``(T, H, W)`` gray frames; ``False``: ``(T, H, W, 3)`` uint8 RGB.
+    bayer : {"RGGB", "BGGR", "GRBG", "GBRG"}, optional
+        Mosaic pattern of a raw colour MRAW recording whose header has no ``Bayer Pattern`` entry.
+    raw : bool
+        Raw colour (Bayer) MRAW or cine: keep the mosaic plane, one raw value per pixel, instead of
+        demosaicing to luminance.
 
     Returns
     -------
@@ -463,7 +530,8 @@ def open_source(path, fps=None, gray=True):
     Raises
     ------
     InputError
-        Missing/unreadable file, unknown format, folder without images, corrupt array.
+        Missing/unreadable file, unknown format, folder without images, corrupt array, a bad
+        camera header, a high-speed camera format no reader here reads exactly.
     """
     if isinstance(path, np.ndarray):
         return ArraySource(path, fps, gray)
@@ -484,13 +552,18 @@ def open_source(path, fps=None, gray=True):
     if ext == ".npz":
         return _open_npz(path, fps, gray)
     if ext in (".cih", ".cihx"):
-        return MrawSource(path, fps, gray)
+        return MrawSource(path, fps, gray, bayer=bayer, raw=raw)
     if ext == ".mraw":
         stem = os.path.splitext(path)[0]
         for hx in (".cihx", ".cih"):
             if os.path.isfile(stem + hx):
-                return MrawSource(stem + hx, fps, gray, mraw_path=path)
+                return MrawSource(stem + hx, fps, gray, mraw_path=path, bayer=bayer, raw=raw)
         raise InputError(f"{path}: no {os.path.basename(stem)}.cih or .cihx header beside it")
+    if ext == ".cine" or _is_cine(path):
+        return CineSource(path, fps, gray, raw=raw)
+    if ext in CAMERA_FORMATS:
+        raise InputError(f"{path}: a high-speed camera format ({ext}) this tool does not read exactly; "
+                         f"{CAMERA_FORMATS[ext]}")
     if ext in IMAGE_EXTENSIONS:
         raise InputError(f"{path}: a single image; give the folder of images instead")
     return VideoSource(path, fps, gray)
