@@ -165,8 +165,8 @@ def read_header(path, bayer=None):
     pattern = None
     if not mono:
         if ctype.lower() != "raw":
-            raise InputError(f"{path}: header entry 'Color Type' is {ctype!r}: interpolated colour MRAW is not read "
-                             "(expected Mono or Raw)")
+            raise InputError(f"{path}: header entry 'Color Type' is {ctype!r}; expected Mono or Raw "
+                             "(interpolated colour MRAW is not read)")
         given = bayer if bayer is not None else raw.get("Bayer Pattern")
         if not given:
             raise InputError(f"{path}: a Raw (Bayer) recording whose header has no 'Bayer Pattern' entry; set it "

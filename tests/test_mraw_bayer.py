@@ -1,0 +1,114 @@
+"""Photron MRAW beyond monochrome: the real recording bit-exact against pyMRAW, Raw (Bayer)
+recordings demosaiced or kept raw, and every CIH field the reader uses validated."""
+
+import os
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.io.cfa import mosaic
+from vibrotrack.pipeline.io.mraw import read_header, write_mraw
+from vibrotrack.pipeline.io.sources import MrawSource, luminance, open_source
+
+BEAM = os.path.join(os.path.dirname(__file__), "data", "realdata", "data_showcase.cih")
+
+
+def test_real_mraw_matches_pymraw_bit_exact():
+    pyMRAW = pytest.importorskip("pyMRAW", reason="pyMRAW (the `test` extra) is the independent MRAW reader")
+    ref, info = pyMRAW.load_video(BEAM)
+    with open_source(BEAM) as src:
+        ours = src.read()
+        assert isinstance(src, MrawSource)
+        assert src.fps == info["Record Rate(fps)"] == 15000
+        assert ours.dtype == np.uint8 and src.bit_depth == 8
+    assert ours.shape == (info["Total Frame"], info["Image Height"], info["Image Width"]) == (75, 40, 640)
+    np.testing.assert_array_equal(ours, np.asarray(ref))
+
+
+def _smooth_rgb(T, H, W, top):
+    y, x = np.mgrid[0:H, 0:W]
+    t = np.arange(T)[:, None, None]
+    r = (0.3 + 0.2 * np.sin(0.2 * x + 0.3 * t)) * top
+    g = (0.5 + 0.2 * np.cos(0.15 * y)) * top + 0 * t
+    b = (0.4 + 0.1 * np.sin(0.1 * (x + y))) * top + 0 * t
+    return np.stack([r, g, b], axis=-1)
+
+
+@pytest.mark.parametrize("pattern", ["RGGB", "BGGR", "GRBG", "GBRG"])
+@pytest.mark.parametrize("bits,header", [(8, "cih"), (12, "cihx"), (16, "cih")])
+def test_raw_mraw_is_demosaiced_to_luminance(tmp_path, pattern, bits, header):
+    top = 255 if bits == 8 else 4000
+    rgb = _smooth_rgb(4, 24, 32, top).astype(np.uint8 if bits == 8 else np.uint16)
+    plane = mosaic(rgb, pattern)
+    hdr = write_mraw(tmp_path / "c", plane, 30000, bits=bits, header=header, bayer=pattern)
+    assert read_header(hdr).pattern == pattern
+    with open_source(hdr) as src:
+        y = src.read()
+        assert y.dtype == np.float32 and y.shape == plane.shape
+    inner = (slice(None), slice(2, -2), slice(2, -2))
+    np.testing.assert_allclose(y[inner], luminance(rgb)[inner], rtol=0.03)
+    with open_source(hdr, raw=True) as src:
+        np.testing.assert_array_equal(src.read(), plane)
+
+
+def test_raw_mraw_without_pattern_names_the_option(tmp_path):
+    plane = np.zeros((2, 4, 4), np.uint16)
+    hdr = write_mraw(tmp_path / "c", plane, 1000, bits=16, bayer="RGGB")
+    text = open(hdr).read().replace("Bayer Pattern : RGGB\n", "")
+    open(hdr, "w").write(text)
+    with pytest.raises(InputError, match=r"no 'Bayer Pattern' entry; set it with open_source\(\.\.\., bayer='RGGB'\)"):
+        open_source(hdr)
+    with open_source(hdr, bayer="gbrg") as src:
+        assert src.read().dtype == np.float32
+    with pytest.raises(InputError, match="Bayer pattern 'XYZW'"):
+        open_source(hdr, bayer="XYZW")
+
+
+def _edit(hdr, key, value):
+    lines = [ln for ln in open(hdr).read().splitlines() if not ln.startswith(key + " :")]
+    if value is not None:
+        lines.append(f"{key} : {value}")
+    open(hdr, "w").write("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("key,value,words", [
+    ("EffectiveBit Depth", "0", "'EffectiveBit Depth' is 0; expected 1 to 16"),
+    ("EffectiveBit Depth", "-4", "'EffectiveBit Depth' is -4"),
+    ("EffectiveBit Depth", "abc", "'EffectiveBit Depth' is not a number: 'abc'"),
+    ("EffectiveBit Side", "Middle", "'EffectiveBit Side' is 'Middle'; expected Lower or Higher"),
+    ("Record Rate(fps)", "0", "'Record Rate(fps)' is 0.0; expected a positive value"),
+    ("Record Rate(fps)", "nan", "'Record Rate(fps)' is not a finite number"),
+    ("Record Rate(fps)", "fast", "'Record Rate(fps)' is not a number"),
+    ("Image Width", "-640", "'Image Width' is -640"),
+    ("Total Frame", None, "no 'Total Frame' entry"),
+    ("Color Bit", "10", "'Color Bit' is 10; expected 8, 12 or 16"),
+    ("Color Type", "Color", "'Color Type' is 'Color'"),
+])
+def test_bad_cih_field_names_file_and_key(tmp_path, key, value, words):
+    hdr = write_mraw(tmp_path / "m", np.zeros((2, 4, 4), np.uint16), 1000, bits=16)
+    _edit(hdr, key, value)
+    with pytest.raises(InputError) as err:
+        open_source(hdr)
+    msg = str(err.value)
+    assert "\n" not in msg and str(hdr) in msg and words in msg
+
+
+KEYS = ["Record Rate(fps)", "Image Width", "Image Height", "Total Frame", "Color Bit", "EffectiveBit Depth",
+        "EffectiveBit Side", "Color Type", "File Format"]
+
+
+@settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(key=st.sampled_from(KEYS),
+       value=st.one_of(st.integers(-10 ** 12, 10 ** 12).map(str), st.text(max_size=8), st.sampled_from(
+           ["0", "1", "8", "12", "16", "Higher", "Lower", "Raw", "Mono", "1e308", "inf"])))
+def test_fuzzed_cih_reads_or_refuses_in_one_line(tmp_path, key, value):
+    hdr = write_mraw(tmp_path / "z", np.arange(2 * 4 * 4, dtype=np.uint16).reshape(2, 4, 4), 1000, bits=16)
+    _edit(hdr, key, value.replace("\n", " ").replace("\r", " "))
+    try:
+        with open_source(hdr) as src:
+            src.read()
+    except InputError as exc:
+        assert "\n" not in str(exc) and str(tmp_path) in str(exc)
