@@ -65,6 +65,47 @@ def test_read_npy_needs_rate(tmp_path, rng):
         A.read_signals(tmp_path / "t.npy", sample_rate=1000)
 
 
+def _write_acoular_h5(path, data, rate):
+    ac = pytest.importorskip("acoular")
+    ac.WriteH5(source=ac.TimeSamples(data=data, sample_freq=rate), file=str(path)).save()
+    return path
+
+
+def test_read_acoular_h5_matches_acoular(tmp_path, rng):
+    ac = pytest.importorskip("acoular")
+    pytest.importorskip("h5py", reason="h5py (the `acoustic` extra) reads HDF5 time data")
+    data = rng.standard_normal((3000, 7)).astype(np.float32)
+    path = _write_acoular_h5(tmp_path / "rec.h5", data, 51200.0)
+    got, rate = A.read_signals(path)
+    ts = ac.TimeSamples(file=str(path))
+    assert rate == ts.sample_freq == 51200.0
+    assert got.shape == (ts.num_samples, ts.num_channels) == (3000, 7)
+    np.testing.assert_array_equal(got, ts.data[:])
+    assert A.read_signals(path, sample_rate=51200)[1] == 51200.0
+    with pytest.raises(InputError, match="sampled at 51200 Hz but sample_rate=48000"):
+        A.read_signals(path, sample_rate=48000)
+
+
+def test_read_h5_errors(tmp_path):
+    h5py = pytest.importorskip("h5py", reason="h5py (the `acoustic` extra) reads HDF5 time data")
+    with h5py.File(tmp_path / "other.h5", "w") as f:
+        f["signals"] = np.zeros((10, 2))
+    with pytest.raises(InputError, match="no 'time_data' array"):
+        A.read_signals(tmp_path / "other.h5")
+    with h5py.File(tmp_path / "norate.h5", "w") as f:
+        f["time_data"] = np.zeros((10, 2))
+    with pytest.raises(InputError, match="no 'sample_freq' attribute"):
+        A.read_signals(tmp_path / "norate.h5")
+    with h5py.File(tmp_path / "badrate.h5", "w") as f:
+        f["time_data"] = np.zeros((10, 2))
+        f["time_data"].attrs["sample_freq"] = -5.0
+    with pytest.raises(InputError, match="'sample_freq' of 'time_data' is -5.0"):
+        A.read_signals(tmp_path / "badrate.h5")
+    (tmp_path / "junk.h5").write_bytes(b"not hdf5")
+    with pytest.raises(InputError, match="not a readable HDF5 file"):
+        A.read_signals(tmp_path / "junk.h5")
+
+
 def test_read_iit_dc_frames_column_major(tmp_path, rng):
     """Each ``A_%06d.dc`` is int32 128 x 1024 column-major: value (mic i, sample j) at i + 128 j."""
     mats = [rng.integers(-2 ** 20, 2 ** 20, (128, 1024), dtype=np.int32) for _ in range(3)]
@@ -127,10 +168,14 @@ def recording(tmp_path, rng):
     return tmp_path, mics, cam, sig, fs
 
 
-def test_cli_acoustic_writes_kernel_maps(recording, arch):
+@pytest.mark.parametrize("signals", ["s.wav", "s.h5"])
+def test_cli_acoustic_writes_kernel_maps(recording, arch, signals):
     d, mics, cam, sig, fs = recording
+    if signals == "s.h5":
+        pytest.importorskip("h5py", reason="h5py (the `acoustic` extra) reads HDF5 time data")
+        _write_acoular_h5(d / signals, sig.astype(np.float32), fs)
     out = d / "maps.npy"
-    rc = main(["acoustic", "--signals", str(d / "s.wav"), "--geometry", str(d / "g.xml"), "--fps", "8",
+    rc = main(["acoustic", "--signals", str(d / signals), "--geometry", str(d / "g.xml"), "--fps", "8",
                "--out", str(out), "--image-size", "160x120", "--grid", "6x8", "--distance", "2",
                "--band", "1500,3500", "--arch", arch])
     assert rc == 0
@@ -161,5 +206,5 @@ def test_cli_acoustic_bad_input(recording, capsys, extra, message):
 
 
 def test_kernel_names_exported():
-    assert kernels.Beamformer.__module__.endswith("_beamform")
-    assert kernels.reference.Beamformer.__module__.endswith("_ref_acoustic")
+    assert kernels.Beamformer.__module__.endswith("_acoustic.beamform")
+    assert kernels.reference.Beamformer.__module__.endswith("_acoustic.reference")

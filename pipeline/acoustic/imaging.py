@@ -2,8 +2,8 @@
 
 * :class:`PinholeCamera` and :func:`focus_grid`: the direction of every acoustic pixel, so a map
   registers with the video frame.
-* Readers: :func:`read_signals` (multichannel WAV, ``.npy`` ``(T*N, M)``, a folder or glob of the IIT
-  acoustic-optical dataset's raw ``A_%06d.dc`` frames), :func:`read_geometry` (Acoular's XML
+* Readers: :func:`read_signals` (multichannel WAV, ``.npy`` ``(T*N, M)``, Acoular's HDF5 time data,
+  a folder or glob of the IIT acoustic-optical dataset's raw ``A_%06d.dc`` frames), :func:`read_geometry` (Acoular's XML
   ``<pos Name=... x= y= z=/>``), :func:`write_geometry`, :func:`default_geometry`.
 * :func:`acoustic_maps`: signals + geometry + camera -> ``(T, h, w)`` float32 maps on the kernel.
 
@@ -261,17 +261,20 @@ def read_signals(path, sample_rate=None, fps=None, mmap=True):
     ----------
     path : str or Path
         A multichannel ``.wav`` (``scipy.io.wavfile``; the rate comes from the file), a ``.npy``
-        ``(T*N, M)`` array (needs ``sample_rate``), or an IIT folder / glob of ``A_%06d.dc`` raw frames
-        (int32 128 x 1024 column-major per video frame; the rate is ``sample_rate`` or ``1024 * fps``).
+        ``(T*N, M)`` array (needs ``sample_rate``), Acoular's HDF5 time data (``.h5`` / ``.hdf5``:
+        a ``time_data`` array ``(samples, channels)`` with a ``sample_freq`` attribute, read with
+        h5py), or an IIT folder / glob of ``A_%06d.dc`` raw frames (int32 128 x 1024 column-major
+        per video frame; the rate is ``sample_rate`` or ``1024 * fps``).
     sample_rate : float, optional
-        Samples per second (required for ``.npy``; overrides nothing for WAV, where it must agree).
+        Samples per second (required for ``.npy``; overrides nothing for WAV and HDF5, where it must
+        agree).
     fps : float, optional
         Video frame rate (lets ``.dc`` frames imply the sample rate).
 
     Returns
     -------
     signals : ndarray, shape (N, M)
-        float32 for WAV/``.dc``; the stored dtype for ``.npy`` (memory-mapped).
+        float32 for WAV/``.dc``; the stored dtype for ``.npy`` (memory-mapped) and HDF5.
     sample_rate : float
     """
     p = Path(path)
@@ -303,6 +306,8 @@ def read_signals(path, sample_rate=None, fps=None, mmap=True):
         if data.ndim != 2:
             raise InputError(f"{str(p)!r} must hold a (samples, microphones) array; got shape {data.shape}")
         return data, _rate(sample_rate)
+    if suffix in (".h5", ".hdf5"):
+        return _read_acoular_h5(p, sample_rate)
     files = _dc_files(p)
     if files:
         if sample_rate is None:
@@ -320,8 +325,44 @@ def read_signals(path, sample_rate=None, fps=None, mmap=True):
             out[i * IIT_FRAME_SHAPE[1]:(i + 1) * IIT_FRAME_SHAPE[1]] = raw.reshape(IIT_FRAME_SHAPE[1], IIT_FRAME_SHAPE[0])
         return out, _rate(sample_rate)
     if p.exists():
-        raise InputError(f"cannot read signals from {str(p)!r}: expected a .wav, a .npy or a folder of A_*.dc frames")
+        raise InputError(f"cannot read signals from {str(p)!r}: expected a .wav, a .npy, an Acoular .h5 or a folder "
+                         "of A_*.dc frames")
     raise InputError(f"signals {str(p)!r} do not exist")
+
+
+def _read_acoular_h5(p, sample_rate):
+    """``time_data`` and its ``sample_freq`` from an Acoular HDF5 file (as ``acoular.TimeSamples`` reads it)."""
+    if not p.is_file():
+        raise InputError(f"signals file {str(p)!r} does not exist")
+    try:
+        import h5py
+    except ImportError:
+        raise InputError(f"{str(p)!r}: reading HDF5 time data needs h5py (pip install 'vibrotrack[acoustic]')") from None
+    try:
+        fh = h5py.File(p, "r")
+    except OSError as exc:
+        raise InputError(f"{str(p)!r} is not a readable HDF5 file: {' '.join(str(exc).split())}") from None
+    with fh:
+        node = fh.get("time_data")
+        if not isinstance(node, h5py.Dataset):
+            raise InputError(f"{str(p)!r} has no 'time_data' array (Acoular's time-data layout); it holds "
+                             f"{sorted(fh.keys())}")
+        if node.ndim != 2 or node.shape[0] < 1 or node.shape[1] < 1:
+            raise InputError(f"{str(p)!r}: 'time_data' must be (samples, channels); got shape {node.shape}")
+        if node.dtype.kind not in "fiu":
+            raise InputError(f"{str(p)!r}: 'time_data' holds {node.dtype}; expected numbers")
+        if "sample_freq" not in node.attrs:
+            raise InputError(f"{str(p)!r}: 'time_data' has no 'sample_freq' attribute")
+        attr = np.asarray(node.attrs["sample_freq"])
+        if attr.size != 1 or attr.dtype.kind not in "fiu":
+            raise InputError(f"{str(p)!r}: attribute 'sample_freq' of 'time_data' must be one number; got {attr!r}")
+        rate = float(attr.reshape(()))
+        if not (np.isfinite(rate) and rate > 0):
+            raise InputError(f"{str(p)!r}: attribute 'sample_freq' of 'time_data' is {rate}; expected a positive rate")
+        if sample_rate is not None and abs(_rate(sample_rate) - rate) > 1e-6 * rate:
+            raise InputError(f"{str(p)!r} is sampled at {rate:g} Hz but sample_rate={sample_rate} was given")
+        data = node[()]
+    return data, rate
 
 
 def _rate(sample_rate):
