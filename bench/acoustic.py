@@ -17,8 +17,7 @@ frame. Two bands: all 513 rfft bins, and 64 bins (1500 .. 2256 Hz). Measured in 
   fastest way to get Acoular's maps, and the one the 20x goal is measured against;
 * ``numpy``: the reference twin (64-bin band only, 2 frames per call).
 
-Run alone: ``python bench/acoustic.py [--arch cpu] [--quick] [--sizes 48x36]``; through the harness:
-``vibrotrack bench acoustic``. ``--sizes`` items are grids ``WxH``.
+Run with ``vibrotrack bench acoustic`` (``--quick``, ``--arch``, ``--sizes``). ``--sizes`` items are grids ``WxH``.
 """
 
 from __future__ import annotations
@@ -27,7 +26,7 @@ import os
 
 import numpy as np
 
-from _common import record, references_wanted, size_label, square_sizes, suite_main, time_call
+from vibrotrack.bench.records import record, references_wanted, size_label, square_sizes, time_call
 
 SUITE = "acoustic"
 DEFAULT_SIZES = [(36, 48)]
@@ -126,7 +125,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
     Returns
     -------
     list of dict
-        Records of :func:`_common.record`.
+        Records of :func:`vibrotrack.bench.records.record`.
     """
     from vibrotrack import kernels
     from vibrotrack.kernels import reference
@@ -185,7 +184,3 @@ def run_suite(quick=False, sizes=None, repeats=5):
                 results.append(record(SUITE, kernel, "numpy", label, timing, 2, "maps/s",
                                       {**params, "frames_per_call": 2}, pixels=pixels, source=reference.Beamformer))
     return results
-
-
-if __name__ == "__main__":
-    raise SystemExit(suite_main(SUITE, run_suite))

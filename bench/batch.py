@@ -1,8 +1,9 @@
 """Batch throughput on Dask: recordings per minute against the number of workers, and tiles.
 
-    python bench/batch.py [--recordings 8] [--frames 600] [--size 64] [--repeats 5] [--out bench/results/batch.json]
+    python -m vibrotrack.bench.batch [--recordings 8] [--frames 600] [--size 64] [--repeats 5] [--out FILE.json]
 
-Measured on this machine, in one run:
+Measured in one run (not a harness suite: it starts Dask clusters of its own; the default output is
+``batch.json`` in the harness's default folder):
 
 * ``sequential``: ``locate_recording`` for each recording in this process (the reference: what a
   loop over ``vibrotrack locate`` costs without process start-up);
@@ -22,15 +23,14 @@ from __future__ import annotations
 import argparse
 import os
 import shutil
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import document, markdown_table, record, save, time_call  # noqa: E402
+from vibrotrack.bench.records import document, record, save, time_call
+from vibrotrack.bench.report import markdown_table
 
 FPS, F0, HW = 1000.0, 100.0, 20.0
 
@@ -56,7 +56,7 @@ def main(argv=None):
     ap.add_argument("--size", type=int, default=64)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--arch", default=None)
-    ap.add_argument("--out", default=str(Path(__file__).resolve().parent / "results" / "batch.json"))
+    ap.add_argument("--out", default=None, help="JSON file (default: batch.json in the harness's default folder)")
     args = ap.parse_args(argv)
 
     from vibrotrack import kernels
@@ -121,6 +121,10 @@ def main(argv=None):
     notes = [f"arch {arch}; feature {impl}; {os.cpu_count()} cores shared with other work (load average "
              f"{load:.1f} at the end); medians of {args.repeats} runs",
              table, tiles]
+    if args.out is None:
+        from vibrotrack.bench.runner import default_out
+
+        args.out = default_out() / "batch.json"
     path = save(document("batch", results, notes), args.out)
     print(notes[0])
     print(table)

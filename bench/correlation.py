@@ -6,19 +6,13 @@ prepared once, as a tracker uses it) on one frame and on a batch, and OpenCV in 
 same inputs (RGB: one cv2 call per channel and their mean, the quantity docs/method.md §2.1 defines; OpenCV's
 own pooled 3-channel call is timed as well).
 
-    python bench/correlation.py [--quick] [--arch cpu] [--sizes 640x480,...] [--out FILE.json]
+Run with ``vibrotrack bench correlation`` (``--quick``, ``--arch``, ``--sizes``).
 """
-
-import argparse
-import sys
-from pathlib import Path
 
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import (document, kernel_wanted, markdown_table, record, references_wanted, save,  # noqa: E402
-                     size_label, square_sizes, time_call)
+from vibrotrack.bench.records import kernel_wanted, record, references_wanted, size_label, square_sizes, time_call
 
 SUITE = "correlation"
 SIZES = [(480, 640), (720, 1280)]
@@ -36,7 +30,7 @@ def _cv2_rgb_mean(img, tpl):
 
 
 def run_suite(quick=False, sizes=None, templates=None, repeats=None):
-    """Run the benchmark; returns a list of ``_common.record`` dicts.
+    """Run the benchmark; returns a list of :func:`vibrotrack.bench.records.record` dicts.
 
     Parameters
     ----------
@@ -166,58 +160,3 @@ def plot_records(rows, path, title=""):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-
-
-def table(results):
-    """Markdown table: one row per size/template/channels."""
-    rows = []
-    keys = []
-    for r in results:
-        k = (r["size"], r["params"]["channels"], r["params"]["template"])
-        if k not in keys:
-            keys.append(k)
-    for k in keys:
-        rs = [r for r in results if (r["size"], r["params"]["channels"], r["params"]["template"]) == k]
-
-        def ms(kernel, impl, batch=None):
-            for r in rs:
-                if r["kernel"] == kernel and r["impl"] == impl and r["params"].get("batch") == batch:
-                    return r["ms_per_item"]
-            return float("nan")
-
-        prep, one, bat = ms("TemplateMatcher", "taichi"), ms("match_template", "taichi"), ms(
-            "TemplateMatcher", "taichi", BATCH)
-        cv = ms("match_template", "opencv")
-        pooled = ms("match_template", "opencv-pooled")
-        method = rs[0]["params"].get("method")
-        rows.append([k[0], "gray" if k[1] == 1 else "RGB", k[2], method, f"{prep:.1f}", f"{one:.1f}", f"{bat:.1f}",
-                     f"{cv:.1f}", "-" if k[1] == 1 else f"{pooled:.1f}", f"{prep / cv:.1f}x"])
-    return markdown_table(rows, ["frame", "channels", "template", "path", "TemplateMatcher ms",
-                                 "match_template ms", f"TemplateMatcher, batch of {BATCH}, ms/frame", "OpenCV ms",
-                                 "OpenCV pooled RGB ms", "TemplateMatcher / OpenCV"])
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="smoke run: 160x120, templates 16 and 32")
-    ap.add_argument("--arch", default=None, help="Taichi arch (default: VIBROTRACK_ARCH or cpu)")
-    ap.add_argument("--sizes", default=None, help="comma list: N (N x N frames) or WxH")
-    ap.add_argument("--out", default=None, help="JSON file (default bench/results/correlation-ARCH.json)")
-    args = ap.parse_args(argv)
-    from vibrotrack import kernels
-
-    arch = kernels.init(args.arch)
-    sizes = None if args.sizes is None else [s.strip() for s in args.sizes.split(",") if s.strip()]
-    results = run_suite(quick=args.quick, sizes=sizes)
-    notes = ["ms per frame, medians of >= 7 runs and >= 0.5 s of timed calls after one warm-up; "
-             "OpenCV measured in the same run",
-             "RGB OpenCV = mean of three per-channel cv2.matchTemplate calls (docs/method.md §2.1); "
-             "'opencv-pooled' = one 3-channel call"]
-    out = args.out or Path(__file__).resolve().parent / "results" / f"{SUITE}-{arch}.json"
-    path = save(document(SUITE, results, notes), out)
-    print(table(results))
-    print(f"\nsaved {path}")
-
-
-if __name__ == "__main__":
-    main()

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# On a CUDA machine, in one go: the test suite on cuda, then every benchmark suite on cpu and cuda.
+# On a CUDA machine, in one go: the test suite on cuda (the CUDA parity tests), then every benchmark
+# suite on cpu and cuda.
 #
 #   bash bench/device.sh [--dry-run] [--quick] [SUITE ...]
 #
@@ -8,13 +9,12 @@
 #   1. set up: Taichi and vibrotrack must import; if not, install them offline from the wheels in
 #      $WHEELS (default ./.whl; see bench/README.md for the wheel list) into /tmp/vibrotrack-site;
 #   2. VIBROTRACK_ARCH=cuda python -m pytest -q                        (limit $TEST_TIMEOUT s, default 180)
-#   3. python bench/harness.py --arch cpu,cuda [--quick] [SUITE ...]   (limit $BENCH_TIMEOUT s per suite and
+#   3. vibrotrack bench --arch cpu,cuda [--quick] [SUITE ...]   (limit $BENCH_TIMEOUT s per suite and
 #      backend, default 90, and $BENCH_TOTAL s in all, default 330: an interrupted run keeps what it measured)
 #      plus $BENCH_ARGS (e.g. BENCH_ARGS="--sizes vibration=256,512,1024")
-#   4. results: bench/results/device/ (bench.json, bench.md, per-suite JSON, plots, logs); when $OUT is set
-#      (the device tool's output folder) bench.md, bench.json, the logs and a tarball of everything are
-#      copied there (at most 8 files, as that tool brings back).
-# Then, on the development machine: vibrotrack bench --from bench/results/device --readme
+#   4. results: bench/results/device/ (bench.json, bench.md, per-suite JSON, plots, logs); when $OUT is set,
+#      bench.md, bench.json, the logs and a tarball of everything are copied there.
+# Then, on the development machine: vibrotrack bench --from bench/results/device --write-docs
 #
 # --dry-run prints the commands and checks the checkout without running anything (works without a GPU).
 # For a rehearsal elsewhere: TEST_ARCH (default cuda), BENCH_ARCHS (default cpu,cuda) and PYTEST_ARGS (extra
@@ -47,6 +47,7 @@ TEST_ARCH="${TEST_ARCH:-cuda}"
 BENCH_ARCHS="${BENCH_ARCHS:-cpu,cuda}"
 read -r -a PYTEST_EXTRA <<< "${PYTEST_ARGS:-}"
 read -r -a EXTRA <<< "${BENCH_ARGS:-}"
+VT=("$PY" -c 'import sys; from vibrotrack.pipeline.cli import main; sys.exit(main())')  # the vibrotrack command
 STATUS=0
 
 say() { printf '\n== %s\n' "$*"; }
@@ -59,7 +60,7 @@ run() {  # run a command (or print it in a dry run); keep going when it fails
   return 0
 }
 
-for f in bench/harness.py bench/schema.json pyproject.toml tests/conftest.py; do
+for f in bench/runner.py bench/schema.json pyproject.toml tests/conftest.py; do
   [ -f "$f" ] || { echo "device.sh: $ROOT/$f missing: run this from a vibrotrack checkout" >&2; exit 2; }
 done
 if [ "$DRY" = 0 ]; then mkdir -p "$RESULTS"; fi
@@ -100,17 +101,17 @@ else
 fi
 
 say "benchmarks on $BENCH_ARCHS (limit ${BENCH_TIMEOUT} s per suite and backend, ${BENCH_TOTAL} s in all)"
-BENCH_CMD=("$PY" bench/harness.py --arch "$BENCH_ARCHS" --out "$RESULTS" --timeout "$BENCH_TIMEOUT" "${QUICK[@]}" "${EXTRA[@]}" "${SUITES[@]}")
+BENCH_CMD=("${VT[@]}" bench --arch "$BENCH_ARCHS" --out "$RESULTS" --timeout "$BENCH_TIMEOUT" "${QUICK[@]}" "${EXTRA[@]}" "${SUITES[@]}")
 if [ "$DRY" = 1 ]; then
   run timeout "$BENCH_TOTAL" "${BENCH_CMD[@]}"
-  echo "suites found: $("$PY" bench/harness.py --list | tr '\n' ' ')"
+  echo "suites found: $("${VT[@]}" bench --list | tr '\n' ' ')"
 else
   printf '+ timeout %s %s\n' "$BENCH_TOTAL" "${BENCH_CMD[*]}"
   PYTHONUNBUFFERED=1 timeout "$BENCH_TOTAL" "${BENCH_CMD[@]}" > "$RESULTS/bench-stdout.md" 2> >(tee "$RESULTS/bench.log" >&2)
   rc=$?
   if [ "$rc" -ne 0 ]; then echo "device.sh: benchmarks: status $rc (124 = time limit; see bench.log)" >&2; STATUS=1; fi
   if [ "$rc" -eq 124 ] && [ -f "$RESULTS/bench.json" ]; then  # tables and plots of what was measured
-    run "$PY" bench/harness.py --from "$RESULTS" > /dev/null
+    run "${VT[@]}" bench --from "$RESULTS" > /dev/null
   fi
 fi
 
@@ -122,5 +123,5 @@ if [ -n "${OUT:-}" ]; then
   done
   run tar -czf "$OUT/device-results.tar.gz" -C "$ROOT/bench/results" device
 fi
-echo "results in $RESULTS${OUT:+ (copied to $OUT)}; then: vibrotrack bench --from bench/results/device --readme"
+echo "results in $RESULTS${OUT:+ (copied to $OUT)}; then: vibrotrack bench --from bench/results/device --write-docs"
 exit $STATUS

@@ -22,15 +22,14 @@ Records (``kernel``):
   deviation drives the weights, so this is not expected to be faster; measured to show it);
 * ``match-visible-rgb``, ``match-acoustic``, ``align-acoustic`` — the three parts on their own.
 
-Run alone: ``python bench/fusion.py [--arch cpu] [--quick] [--sizes 640x480]``; through the harness:
-``vibrotrack bench fusion``.
+Run with ``vibrotrack bench fusion`` (``--quick``, ``--arch``, ``--sizes``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from _common import record, references_wanted, size_label, square_sizes, suite_main, time_call
+from vibrotrack.bench.records import record, references_wanted, size_label, square_sizes, time_call
 
 SUITE = "fusion"
 DEFAULT_SIZES = ["640x480"]
@@ -81,7 +80,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
     Returns
     -------
     list of dict
-        Records of :func:`_common.record`.
+        Records of :func:`vibrotrack.bench.records.record`.
     """
     from vibrotrack import kernels
     from vibrotrack.kernels import reference
@@ -180,7 +179,3 @@ def run_suite(quick=False, sizes=None, repeats=5):
             results.append(record(SUITE, "align-acoustic", "opencv", label, timing, T, "frames/s", params,
                                   pixels=H * W, source=AlignedStream))
     return results
-
-
-if __name__ == "__main__":
-    raise SystemExit(suite_main(SUITE, run_suite))

@@ -9,7 +9,7 @@ in the same process on the same frames:
 * ``scipy-f32``: ``scipy.signal.sosfilt`` called directly in float32 along axis 0 (cast included),
   the fastest plain SciPy way to do the same work.
 
-Run alone: ``python bench/iir.py [--arch cpu] [--quick]``; through the harness: ``vibrotrack bench iir``.
+Run with ``vibrotrack bench iir`` (``--quick``, ``--arch``, ``--sizes``).
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.signal as signal
 
-from _common import record, references_wanted, size_label, square_sizes, suite_main, time_call
+from vibrotrack.bench.records import record, references_wanted, size_label, square_sizes, time_call
 
 SUITE = "iir"
 DEFAULT_SIZES = [64, 128, 256, 512, 1024]
@@ -54,7 +54,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
     Returns
     -------
     list of dict
-        Records of :func:`_common.record`.
+        Records of :func:`vibrotrack.bench.records.record`.
     """
     from vibrotrack import kernels
     from vibrotrack.kernels import reference
@@ -91,7 +91,3 @@ def run_suite(quick=False, sizes=None, repeats=5):
         results.append(record(SUITE, "sosfilt_frames", "scipy-f32", label, timing, T, "frames/s", params,
                               pixels=pixels, source="scipy.signal.sosfilt"))
     return results
-
-
-if __name__ == "__main__":
-    raise SystemExit(suite_main(SUITE, run_suite))

@@ -9,7 +9,7 @@ with the public name pointing at the variant, and reports its records under the 
 Register with the decorator in a file of your own::
 
     # my_variants.py
-    from variants import register_variant     # bench/ is on sys.path when the harness loads you
+    from vibrotrack.bench.variants import register_variant
 
     @register_variant("move_max", "numpy-loop")
     def move_max_loop(frames, n, state=None):
@@ -38,7 +38,7 @@ _RESERVED = ("taichi",)
 
 
 def _check_name(kernel, name):
-    from _common import is_reference
+    from vibrotrack.bench.records import is_reference
 
     if not isinstance(name, str) or not _NAME.match(name):
         raise ValueError("variant name must be letters, digits and _.+- (starting with a letter or digit); "
@@ -74,11 +74,6 @@ def register_variant(kernel, name=None):
         return fn
 
     return deco
-
-
-def variants_for(kernel):
-    """``{name: callable}`` registered for ``kernel``."""
-    return dict(_REGISTRY.get(kernel, {}))
 
 
 def all_variants():

@@ -9,14 +9,14 @@ Reference ``scipy``: the twins in ``vibrotrack.kernels.reference`` (``scipy.ndim
 ``maximum_filter1d`` / ``minimum_filter1d`` / ``uniform_filter1d`` along time, with the history
 prepended), timed in the same process on the same frames.
 
-Run alone: ``python bench/window.py [--arch cpu] [--quick]``; through the harness: ``vibrotrack bench window``.
+Run with ``vibrotrack bench window`` (``--quick``, ``--arch``, ``--sizes``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from _common import kernel_wanted, record, references_wanted, size_label, square_sizes, suite_main, time_call
+from vibrotrack.bench.records import kernel_wanted, record, references_wanted, size_label, square_sizes, time_call
 
 SUITE = "window"
 DEFAULT_SIZES = [64, 128, 256, 512]  # 1024^2 with --sizes: the reference takes ~1 s per call there
@@ -51,7 +51,7 @@ def run_suite(quick=False, sizes=None, repeats=5, kernels_wanted=None):
     Returns
     -------
     list of dict
-        Records of :func:`_common.record`.
+        Records of :func:`vibrotrack.bench.records.record`.
     """
     from vibrotrack import kernels
     from vibrotrack.kernels import reference
@@ -87,7 +87,3 @@ def run_suite(quick=False, sizes=None, repeats=5, kernels_wanted=None):
             results.append(record(SUITE, name, "scipy", label, timing, T, "frames/s", params,
                                   pixels=pixels, source=ref))
     return results
-
-
-if __name__ == "__main__":
-    raise SystemExit(suite_main(SUITE, run_suite))

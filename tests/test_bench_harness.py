@@ -1,28 +1,26 @@
-"""The benchmark harness (bench/harness.py, `vibrotrack bench`).
+"""The benchmark harness (:mod:`vibrotrack.bench`, `vibrotrack bench`).
 
-A --quick run of every suite in bench/ on this session's arch (in a worker process, as the harness
-always does), validated against bench/schema.json. Benchmarks measure; these tests only check
+A --quick run of every suite on this session's arch (in a worker process, as the harness always
+does), validated against the package's schema.json. Benchmarks measure; these tests only check
 that the harness runs, records what it should and renders it: no timing assertions.
 """
 
 import json
 import os
+import subprocess
 import sys
 from pathlib import Path
 
 import jsonschema
 import pytest
 
+from vibrotrack.bench import host, plots, records, report, runner, schema
 from vibrotrack.pipeline.cli import main
 
-BENCH = Path(__file__).resolve().parents[1] / "bench"
-if str(BENCH) not in sys.path:
-    sys.path.insert(0, str(BENCH))
-import _common  # noqa: E402
-import harness  # noqa: E402
+BENCH = runner.BENCH_DIR
 
 VARIANT_SOURCE = '''
-from variants import register_variant
+from vibrotrack.bench.variants import register_variant
 from vibrotrack.kernels import reference
 
 
@@ -34,7 +32,7 @@ def move_max_twin(frames, n, state=None):
 
 OWN_SUITES = ["iir", "window"]
 #: the other areas' suites, each run on its own below (so that --durations shows what each costs)
-OTHER_SUITES = [s for s in harness.discover_suites() if s not in OWN_SUITES]
+OTHER_SUITES = [s for s in runner.discover_suites() if s not in OWN_SUITES]
 
 
 @pytest.fixture(scope="module")
@@ -43,15 +41,15 @@ def quick_run(tmp_path_factory, taichi_arch):
     out = tmp_path_factory.mktemp("bench")
     variant = out / "my_variant.py"
     variant.write_text(VARIANT_SOURCE)
-    run_doc, paths = harness.run(OWN_SUITES, [taichi_arch], quick=True, out=out / "run",
+    run_doc, paths = runner.run(OWN_SUITES, [taichi_arch], quick=True, out=out / "run",
                                  variant_specs=[str(variant)], timeout=240, log=None)
     return run_doc, paths, OWN_SUITES
 
 
 def test_discovers_suites_by_module():
-    suites = harness.discover_suites()
+    suites = runner.discover_suites()
     assert {"iir", "window"} <= set(suites)
-    assert not {"harness", "variants", "_common"} & set(suites)
+    assert not {"runner", "worker", "variants", "records", "report", "host"} & set(suites)
     for known in ("vibration", "correlation", "acoustic", "fusion"):
         path = BENCH / f"{known}.py"
         assert (known in suites) == (path.is_file() and "\ndef run_suite(" in path.read_text())
@@ -59,20 +57,24 @@ def test_discovers_suites_by_module():
 
 def _check_run(run_doc, paths, suites, arch):
     assert run_doc["errors"] == [], run_doc["errors"]
-    harness.validate(run_doc)
+    schema.validate(run_doc)
     on_disk = json.loads(Path(paths["json"]).read_text())
-    harness.validate(on_disk)
+    schema.validate(on_disk)
     assert on_disk["kind"] == "bench-run" and on_disk["archs"] == [arch]
     assert sorted(d["suite"] for d in run_doc["documents"]) == sorted(suites)
     for p in paths["suite_json"]:
         doc = json.loads(Path(p).read_text())
-        harness.validate(doc)
+        schema.validate(doc)
         assert doc["machine"]["arch"] == arch
         assert doc["machine"]["device"] and doc["machine"]["taichi"] and doc["machine"]["numpy"]
+        fp = doc["machine"]["host"]  # the run's fingerprint, bandwidth included, in every document
+        assert fp == on_disk["documents"][0]["machine"]["host"] and fp["memory_bandwidth_gbs"] > 0
+        assert fp["cores"] == os.cpu_count() and fp["taichi"] == doc["machine"]["taichi"]
         assert doc["results"], f"{doc['suite']} produced no records"
     md = Path(paths["markdown"]).read_text()
     for suite in suites:
         assert f"## {suite}" in md
+    assert f"- host: {report.describe_host(on_disk['documents'][0]['machine']['host'])}" in md
 
 
 def test_own_suites_run_and_validate(quick_run, taichi_arch):
@@ -82,7 +84,7 @@ def test_own_suites_run_and_validate(quick_run, taichi_arch):
 
 @pytest.mark.parametrize("suite", OTHER_SUITES)
 def test_other_suites_quick_run_validates(suite, taichi_arch, tmp_path):
-    run_doc, paths = harness.run([suite], [taichi_arch], quick=True, out=tmp_path, timeout=600, log=None,
+    run_doc, paths = runner.run([suite], [taichi_arch], quick=True, out=tmp_path, timeout=600, log=None,
                                  plot=False)
     _check_run(run_doc, paths, [suite], taichi_arch)
 
@@ -129,23 +131,30 @@ def test_markdown_and_plots(quick_run):
 
 def _fake_record(**over):
     timing = {"first_s": 0.5, "median_s": 0.01, "q1_s": 0.009, "q3_s": 0.012, "iqr_s": 0.003, "runs_s": [0.01] * 5}
-    r = _common.record("iir", "sosfilt_frames", "taichi", "64x64", timing, 8, "frames/s", {"n": 1}, pixels=4096)
+    r = records.record("iir", "sosfilt_frames", "taichi", "64x64", timing, 8, "frames/s", {"n": 1}, pixels=4096)
     r.update(over)
     return r
 
 
 def test_schema_rejects_broken_documents():
-    good = _common.document("iir", [_fake_record()])
-    assert harness.schema_errors(good) == []
+    good = records.document("iir", [_fake_record()])
+    assert schema.schema_errors(good) == []
     for bad_record in (_fake_record(runs=3), _fake_record(median_s=-1.0), _fake_record(pixels="many")):
-        assert harness.schema_errors(_common.document("iir", [bad_record]))
+        assert schema.schema_errors(records.document("iir", [bad_record]))
     missing = _fake_record()
     del missing["median_s"]
-    assert harness.schema_errors(_common.document("iir", [missing]))
+    assert schema.schema_errors(records.document("iir", [missing]))
     no_machine = dict(good)
     del no_machine["machine"]
     with pytest.raises(jsonschema.ValidationError):
-        harness.validate(no_machine)
+        schema.validate(no_machine)
+    no_host = json.loads(json.dumps(good))
+    del no_host["machine"]["host"]
+    assert schema.schema_errors(no_host)  # schema 2 records the host fingerprint
+    assert schema.schema_errors({**no_host, "schema": 1}) == []  # documents written before it
+    bad_isa = json.loads(json.dumps(good))
+    bad_isa["machine"]["host"]["isa"] = "avx2"
+    assert schema.schema_errors(bad_isa)
 
 
 def test_vibration_table_has_seed_table1_layout():
@@ -156,15 +165,15 @@ def test_vibration_table_has_seed_table1_layout():
             t = {"first_s": 1.0, "median_s": 0.001 * side / 64, "q1_s": 0.0, "q3_s": 0.002 * side / 64,
                  "iqr_s": 0.002 * side / 64, "runs_s": [0.0] * 5}
             for impl in ("taichi", "scipy"):
-                recs.append(_common.record("vibration", "VibrationFeature", impl, f"{side}x{side}", t, 4, "frames/s",
+                recs.append(records.record("vibration", "VibrationFeature", impl, f"{side}x{side}", t, 4, "frames/s",
                                            pixels=side * side))
-        doc = _common.document("vibration", recs)
+        doc = records.document("vibration", recs)
         doc["machine"]["arch"] = arch
         docs.append(doc)
     run_doc = {"schema": 1, "kind": "bench-run", "created": docs[0]["created"], "archs": ["cpu", "vulkan"],
                "suites": ["vibration"], "quick": False, "documents": docs, "errors": []}
-    harness.validate(run_doc)
-    table = harness.vibration_table(run_doc).splitlines()
+    schema.validate(run_doc)
+    table = report.vibration_table(run_doc).splitlines()
     assert table[0].split("|")[1:-1] == [" image size ", " 64×64 ", " 128×128 ", " 256×256 ", " 512×512 ",
                                          " 1024×1024 ", " 2048×2048 ", " 3000×3000 "]
     assert table[-2].startswith("| ms/frame, the vibration paper") and "| 10.47 |" in table[-2] and "| 157.38 |" in table[-2]
@@ -174,45 +183,96 @@ def test_vibration_table_has_seed_table1_layout():
     assert sum(line.startswith("| ms/frame, scipy (reference, CPU, beside vulkan") for line in table) == 1
 
 
-def test_readme_is_regenerated_between_markers_only(quick_run, tmp_path, capsys):
+def test_performance_page_is_written_only_when_asked(quick_run, tmp_path, monkeypatch):
     _, paths, _ = quick_run
-    readme = tmp_path / "README.md"
-    before, after = "# x\n\n## Performance\n\nintro\n\n", "\n\n### Vibration feature\n\nkept\n"
-    readme.write_text(before + f"{harness.README_START}\nold\n{harness.README_END}" + after)
-    argv = ["bench", "--from", str(paths["json"]), "--out", str(tmp_path / "r"), "--no-plot", "--readme",
-            "--readme-file", str(readme)]
-    assert main(argv) == 0
-    text = readme.read_text()
-    assert text.startswith(before + harness.README_START) and text.endswith(harness.README_END + after)
-    assert "old" not in text and "#### Harness: iir" in text and "#### Harness: window" in text
-    assert main(argv) == 0 and readme.read_text() == text
-    readme.write_text("# no markers\n")
+    checkout = tmp_path / "checkout"  # stands in for the source tree
+    (checkout / "docs").mkdir(parents=True)
+    (checkout / "README.md").write_text("# front door\n")
+    monkeypatch.setattr(runner, "source_checkout", lambda: checkout)
+    page = checkout / "docs" / "performance.md"
+    base = ["bench", "--from", str(paths["json"]), "--out", str(tmp_path / "r"), "--no-plot"]
+    assert main(base) == 0 and not page.exists()
+    assert main(base + ["--write-docs"]) == 0
+    assert (checkout / "README.md").read_text() == "# front door\n"
+    assert sorted(p.name for p in checkout.rglob("*")) == ["README.md", "docs", "performance.md"]
+    text = page.read_text()
+    fp = json.loads(Path(paths["json"]).read_text())["documents"][0]["machine"]["host"]
+    assert text.startswith("# Performance") and "--write-docs" in text
+    assert f"## Host: {fp['cpu_model']}" in text and "vector ISA" in text and "Taichi / LLVM" in text
+    assert f"family {fp['cpu_family']}, model {fp['model']}" in text
+    assert "### iir" in text and "### window" in text and "ours / fastest reference" in text
+    other = tmp_path / "elsewhere.md"
+    assert main(base + ["--write-docs", "--docs-file", str(other)]) == 0
+    assert other.read_text().split("_\n", 1)[1] == text.split("_\n", 1)[1]  # the same page, but for its source link
+
+
+def test_write_docs_without_a_checkout_says_so(quick_run, tmp_path, capsys, monkeypatch):
+    _, paths, _ = quick_run
+    monkeypatch.setattr(runner, "source_checkout", lambda: None)
     capsys.readouterr()
-    assert main(argv) == 2
+    assert main(["bench", "--from", str(paths["json"]), "--out", str(tmp_path), "--no-plot", "--write-docs"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "markers" in err[0]
+    assert len(err) == 1 and "no source checkout" in err[0] and "--docs-file" in err[0]
+    assert not (tmp_path / "bench.md").exists()  # refused before anything ran
+
+
+def test_parser_does_not_load_the_harness():
+    code = ("import sys; from vibrotrack.pipeline.cli import build_parser; build_parser(); "
+            "print(sorted(m for m in sys.modules if m.startswith('vibrotrack.bench')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
+
+
+def test_host_fingerprint_from_cpuinfo_and_sysfs(tmp_path):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nvendor_id\t: GenuineIntel\ncpu family\t: 6\nmodel\t\t: 85\n"
+                       "model name\t: Test CPU @ 2.00GHz\nflags\t\t: fpu sse4_2 avx avx2 fma avx512f\n\n"
+                       "processor\t: 1\nmodel name\t: second block\n")
+    info = host.read_cpuinfo(cpuinfo)
+    assert info["model name"] == "Test CPU @ 2.00GHz" and info["cpu family"] == "6" and info["model"] == "85"
+    assert set(info["flags"].split()) >= {"avx2", "avx512f"}
+    for i, (level, kind, size) in enumerate([(1, "Data", "32K"), (1, "Instruction", "32K"), (2, "Unified", "1024K")]):
+        d = tmp_path / "cache" / f"index{i}"
+        d.mkdir(parents=True)
+        (d / "level").write_text(f"{level}\n")
+        (d / "type").write_text(f"{kind}\n")
+        (d / "size").write_text(f"{size}\n")
+    assert host.read_caches(tmp_path / "cache") == {"L1d": "32K", "L1i": "32K", "L2": "1024K"}
+    assert host.read_cpuinfo(tmp_path / "missing") == {} and host.read_caches(tmp_path / "missing") == {}
+    fp = host.host_fingerprint()
+    assert fp["cores"] == os.cpu_count() and isinstance(fp["isa"], list) and fp["memory_bandwidth_gbs"] is None
+    assert set(fp["isa"]) <= set(host.ISA_FLAGS)
+    other = {**fp, "isa": sorted(set(fp["isa"]) ^ {"avx512f"})}
+    assert host.host_key(other) != host.host_key(fp)
 
 
 def test_merge_runs_keeps_machines_apart(quick_run):
     import copy
 
     run_doc, _, _ = quick_run
-    again = harness.merge_runs([run_doc, copy.deepcopy(run_doc)])
+    again = runner.merge_runs([run_doc, copy.deepcopy(run_doc)])
     assert len(again["documents"]) == len(run_doc["documents"])  # same suite, backend, machine: replaced
     other = copy.deepcopy(run_doc)
     for d in other["documents"]:
-        d["machine"]["cpu"] = d["machine"]["device"] = "Other CPU"
-    both = harness.merge_runs([run_doc, other])
-    harness.validate(both)
+        d["machine"]["cpu"] = d["machine"]["device"] = d["machine"]["host"]["cpu_model"] = "Other CPU"
+    both = runner.merge_runs([run_doc, other])
+    schema.validate(both)
     assert len(both["documents"]) == 2 * len(run_doc["documents"])
-    rows = [line for line in harness.suite_table(both, "iir").splitlines() if line.startswith("| sosfilt_frames")]
+    rows = [line for line in report.suite_table(both, "iir").splitlines() if line.startswith("| sosfilt_frames")]
     assert any("@ Other CPU" in line for line in rows) and any("@ Other CPU" not in line for line in rows)
     assert all("× scipy" in line for line in rows if "| taichi" in line)
+    groups = report.split_by_host(both)  # a section per host: no ratio across hosts
+    assert [fp["cpu_model"] for fp, _ in groups] == [run_doc["documents"][0]["machine"]["host"]["cpu_model"],
+                                                     "Other CPU"]
+    assert groups[1][1]["documents"] == other["documents"] and groups[0][1]["documents"] == run_doc["documents"]
+    md = report.render_markdown(both).split("## Host: ")
+    assert len(md) == 3 and md[2].startswith("Other CPU")
+    for (_, sub), section in zip(groups, md[1:]):
+        assert report.suite_table(sub, "iir") in section
 
 
 @pytest.mark.parametrize("argv, words", [
     (["bench", "nosuch", "--quick"], "no suite 'nosuch'"),
-    (["bench", "--bench-dir", "/nonexistent/bench"], "no harness.py"),
     (["bench", "iir", "--arch", "cpu,warp"], "unknown arch"),
     (["bench", "iir", "--sizes", "window=8"], "not one of the suites"),
     (["bench", "iir", "--sizes", "8;9"], "--sizes item"),
@@ -226,29 +286,29 @@ def test_cli_errors_are_one_line(argv, words, capsys):
 
 
 def test_parse_sizes():
-    got = harness.parse_sizes(["64,128", "iir=640x480,8"], ["iir", "window"])
+    got = runner.parse_sizes(["64,128", "iir=640x480,8"], ["iir", "window"])
     assert got == {"iir": ["640x480", 8], "window": [64, 128]}
-    assert harness.parse_sizes([], ["iir"]) == {"iir": None}
-    assert _common.square_sizes(["640x480", 8, "16"], None) == [(480, 640), (8, 8), (16, 16)]
+    assert runner.parse_sizes([], ["iir"]) == {"iir": None}
+    assert records.square_sizes(["640x480", 8, "16"], None) == [(480, 640), (8, 8), (16, 16)]
     with pytest.raises(ValueError):
-        _common.square_sizes(["big"], None)
+        records.square_sizes(["big"], None)
 
 
 @pytest.mark.skipif(sys.platform == "darwin", reason="metal may initialise on macOS")
 def test_backend_that_does_not_start_is_reported_not_fatal(tmp_path):
-    run_doc, paths = harness.run(["iir"], ["metal"], quick=True, out=tmp_path, log=None, plot=False, timeout=120)
+    run_doc, paths = runner.run(["iir"], ["metal"], quick=True, out=tmp_path, log=None, plot=False, timeout=120)
     assert run_doc["documents"] == []
     assert [e["arch"] for e in run_doc["errors"]] == ["metal"] and "metal" in run_doc["errors"][0]["error"]
-    harness.validate(json.loads(Path(paths["json"]).read_text()))
+    schema.validate(json.loads(Path(paths["json"]).read_text()))
     assert os.path.getsize(paths["markdown"]) > 0
 
 
 def test_correlation_figure(tmp_path):
     """The correlation suite draws its own figure (speed relative to OpenCV), which the harness
     uses instead of its generic plot."""
-    import correlation
+    from vibrotrack.bench import correlation
 
-    assert harness._suite_module("correlation").plot_records is correlation.plot_records
+    assert plots._suite_module("correlation").plot_records is correlation.plot_records
     rows = []
     for size in ("160x120", "320x240"):
         for ch in (1, 3):

@@ -1,6 +1,6 @@
-"""Shared timing and reporting for the benchmark scripts in ``bench/``.
+"""Timing and the records every suite returns.
 
-Method (see ``bench/README.md``): every measured function runs once or more untimed (compilation,
+Method (see ``bench/README.md`` in the source tree): every measured function runs once or more untimed (compilation,
 caches), then at least ``repeats`` timed runs, each ending with ``kernels.sync()`` so that
 asynchronous GPU work is inside the timed region. We report the median and the interquartile range
 of the per-run wall times, and throughput from the median. References (SciPy, OpenCV, Acoular,
@@ -12,95 +12,13 @@ Every suite writes records of one schema (:func:`record`) into one JSON document
 from __future__ import annotations
 
 import json
-import os
-import platform
-import subprocess
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 
-SCHEMA_VERSION = 1
-
-
-def machine_info():
-    """Machine, library versions, the Taichi arch in use and the git commit."""
-    from importlib.metadata import PackageNotFoundError, version
-
-    def ver(pkg):
-        try:
-            return version(pkg)
-        except PackageNotFoundError:
-            return None
-
-    try:
-        from vibrotrack import kernels
-
-        arch = kernels.current_arch()
-    except Exception:  # pragma: no cover
-        arch = None
-    cpu = platform.processor()
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                                cwd=Path(__file__).resolve().parent, timeout=10).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        commit = None
-    dirty = None
-    if commit:
-        try:
-            dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"],
-                                        capture_output=True, text=True, cwd=Path(__file__).resolve().parent,
-                                        timeout=10).stdout.strip())
-        except (OSError, subprocess.SubprocessError):
-            dirty = None
-    return {
-        "platform": platform.platform(),
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": platform.python_version(),
-        "arch": arch,
-        "device": device_name(arch),
-        "taichi": ver("taichi"),
-        "numpy": ver("numpy"),
-        "scipy": ver("scipy"),
-        "opencv": ver("opencv-python-headless") or ver("opencv-python"),
-        "acoular": ver("acoular"),
-        "git_commit": commit,
-        "git_dirty": dirty,
-    }
-
-
-def device_name(arch):
-    """A human name for the device behind ``arch`` (best effort)."""
-    if arch in (None, "cpu"):
-        try:
-            with open("/proc/cpuinfo") as f:
-                for line in f:
-                    if line.startswith("model name"):
-                        return line.split(":", 1)[1].strip()
-        except OSError:
-            pass
-        return platform.processor() or "cpu"
-    if arch == "cuda":
-        try:
-            out = subprocess.run(["nvidia-smi", "--query-gpu=name", "--format=csv,noheader"],
-                                 capture_output=True, text=True, timeout=10).stdout.strip()
-            return out.splitlines()[0] if out else "cuda device"
-        except (OSError, subprocess.SubprocessError):
-            return "cuda device"
-    if arch == "vulkan":
-        from vibrotrack.kernels import vulkan_is_software
-
-        return "software Vulkan (Mesa lavapipe)" if vulkan_is_software() else "Vulkan device"
-    return f"{arch} device"
+SCHEMA_VERSION = 2
 
 
 def _sync():
@@ -207,11 +125,11 @@ def record(suite, kernel, impl, size, timing, items, unit, params=None, compile_
         "throughput": items / med if med > 0 else None,
         "ms_per_item": 1e3 * med / items if items else None,
         "compile_s": compile_s,
-        "source": _source_name(source),
+        "source": source_name(source),
     }
 
 
-def _source_name(source):
+def source_name(source):
     if source is None or isinstance(source, str):
         return source
     mod = getattr(source, "__module__", None)
@@ -229,6 +147,17 @@ def is_reference(impl):
 
 
 _RUN_OPTIONS = {"references": True, "kernel": None}
+
+
+@contextmanager
+def variant_pass(kernel):
+    """While the harness re-runs a suite to measure a variant of ``kernel``: references are not
+    wanted (:func:`references_wanted`), nor the suite's other kernels (:func:`kernel_wanted`)."""
+    _RUN_OPTIONS.update(references=False, kernel=kernel)
+    try:
+        yield
+    finally:
+        _RUN_OPTIONS.update(references=True, kernel=None)
 
 
 def references_wanted():
@@ -271,35 +200,15 @@ def size_label(shape):
     return f"{shape[1]}x{shape[0]}"
 
 
-def suite_main(suite, run_suite, argv=None):
-    """Command line of a suite script: ``python bench/SUITE.py [--arch A] [--quick] [--sizes ...] [--out F]``.
+def document(suite, results, notes=None, host=None):
+    """The JSON document of one suite on one backend: schema version, machine, results.
 
-    Initialises ``--arch``, runs ``run_suite``, prints a Markdown table, writes the JSON document.
+    ``host`` is the fingerprint of :func:`vibrotrack.bench.host.host_fingerprint` (measured once by
+    the harness and handed to its workers); by default it is taken here, without a bandwidth figure.
     """
-    import argparse
+    from vibrotrack.bench.host import machine_info
 
-    p = argparse.ArgumentParser(prog=f"bench/{suite}.py", description=f"{suite} benchmark suite")
-    p.add_argument("--arch", default=None, help="Taichi backend (default: $VIBROTRACK_ARCH or cpu)")
-    p.add_argument("--quick", action="store_true", help="tiny sizes, for a smoke test")
-    p.add_argument("--sizes", default=None, help="comma list: N (N x N frames) or WxH")
-    p.add_argument("--out", default=None, help=f"JSON file (default bench/results/{suite}-ARCH.json)")
-    args = p.parse_args(argv)
-    from vibrotrack import kernels
-
-    arch = kernels.init(args.arch)
-    sizes = None if args.sizes is None else [s.strip() for s in args.sizes.split(",") if s.strip()]
-    results = run_suite(quick=args.quick, sizes=sizes)
-    rows = [[r["kernel"], r["size"], r["impl"], f"{1e3 * r['median_s']:.3f}", f"{1e3 * r['iqr_s']:.3f}",
-             f"{r['throughput']:.4g} {r['unit']}" if r["throughput"] else "-"] for r in results]
-    print(markdown_table(rows, ["kernel", "size", "impl", "median ms", "IQR ms", "throughput"]))
-    out = args.out or Path(__file__).resolve().parent / "results" / f"{suite}-{arch}.json"
-    print(f"wrote {save(document(suite, results), out)}")
-    return 0
-
-
-def document(suite, results, notes=None):
-    """The JSON document a suite writes: schema version, machine, results."""
-    return {"schema": SCHEMA_VERSION, "suite": suite, "machine": machine_info(),
+    return {"schema": SCHEMA_VERSION, "suite": suite, "machine": machine_info(host),
             "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "results": results,
             "notes": notes or []}
 
@@ -309,10 +218,3 @@ def save(doc, path):
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(doc, indent=2))
     return path
-
-
-def markdown_table(rows, headers):
-    """A GitHub Markdown table from a list of row lists."""
-    out = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
-    return "\n".join(out)

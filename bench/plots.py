@@ -1,0 +1,92 @@
+"""Throughput plots of a run: one PNG per suite, log-log throughput against pixels per frame."""
+
+from __future__ import annotations
+
+import importlib
+import json
+from pathlib import Path
+
+from vibrotrack.bench.records import is_reference
+from vibrotrack.bench.report import PAPER_TABLE1, arch_ranks, telling_keys, telling_params, impl_label, is_stand_in, flat_records
+
+
+def _suite_module(suite):
+    """``vibrotrack.bench.<suite>``, or None (for a suite-specific figure, ``plot_records``)."""
+    try:
+        return importlib.import_module(f"vibrotrack.bench.{suite}")
+    except ImportError:
+        return None
+
+
+def plot_run(run_doc, plot_dir):
+    """One log-log PNG per suite: throughput against pixels, a line per backend/impl and per reference.
+
+    References are drawn once per reference (as measured in the first backend's process), ours once
+    per backend. Records without a pixel count are left out. Returns the paths written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker  # noqa: F401
+
+    rows_all = [r for r in flat_records(run_doc) if r.get("pixels") and r.get("throughput")]
+    written = []
+    plot_dir = Path(plot_dir)
+    for suite in run_doc["suites"]:
+        rows = [r for r in rows_all if r["suite"] == suite]
+        if not rows:
+            continue
+        title = ("quick configuration — " if run_doc.get("quick") else "") + run_doc["created"]
+        custom = getattr(_suite_module(suite), "plot_records", None)
+        if custom is not None:  # the suite draws its own figure, from its first backend's records
+            first = min(arch_ranks(run_doc).items(), key=lambda kv: kv[1])[0]
+            plot_dir.mkdir(parents=True, exist_ok=True)
+            written.append(custom([r for r in rows if r["arch"] == first], plot_dir / f"{suite}.png", title))
+            continue
+        dkeys = telling_keys(rows)
+        kernels_order = list(dict.fromkeys(r["kernel"] for r in rows))
+        ncol = min(3, len(kernels_order))
+        nrow = -(-len(kernels_order) // ncol)
+        fig, axes = plt.subplots(nrow, ncol, figsize=(5.2 * ncol, 4.0 * nrow), squeeze=False)
+        for ax, kernel in zip(axes.flat, kernels_order):
+            krows = [r for r in rows if r["kernel"] == kernel]
+            ref_arch = next((a for a in arch_ranks(run_doc) if any(r["arch"] == a and is_reference(r["impl"])
+                                                                for r in krows)), None)
+            lines = {}
+            for r in krows:
+                if is_reference(r["impl"]) and r["arch"] != ref_arch:
+                    continue
+                dp = telling_params(r, dkeys)
+                extra = "".join(f", {k}={json.loads(v)}" for k, v in dp)
+                label = (f"{r['impl']} (reference, CPU){extra}" if is_reference(r["impl"])
+                         else f"{impl_label(r)} on {r['arch']}{extra}")
+                lines.setdefault((is_reference(r["impl"]), label), []).append((r["pixels"], r["throughput"]))
+            for (ref, label), pts in sorted(lines.items()):
+                pts.sort()
+                ax.plot([p for p, _ in pts], [t for _, t in pts], "--" if ref else "-", marker="o" if not ref else "s",
+                        ms=4, label=label)
+            if suite == "vibration" and kernel == "VibrationFeature":
+                ax.plot([s * s for s in PAPER_TABLE1["side"]], PAPER_TABLE1["frames_per_s"], ":", marker="^", ms=4,
+                        color="gray", label=PAPER_TABLE1["label"])
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            ax.yaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+            ax.set_xlabel("pixels per frame")
+            ax.set_ylabel(f"throughput ({krows[0]['unit']})")
+            ax.set_title(f"{suite}: {kernel}", fontsize=10)
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
+        for ax in list(axes.flat)[len(kernels_order):]:
+            ax.set_visible(False)
+        if any(is_stand_in(r) for r in rows):
+            title += "\n† the NumPy/SciPy twin standing in under the kernel's public name"
+        fig.suptitle(title, fontsize=8)
+        fig.tight_layout()
+        plot_dir.mkdir(parents=True, exist_ok=True)
+        path = plot_dir / f"{suite}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+    return written
