@@ -7,6 +7,10 @@ import numpy as np
 import pytest
 
 from vibrotrack.pipeline import experiments as ex
+from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.experiments.config import FAN_PARAMS
+from vibrotrack.pipeline.experiments.multicopter import trimmed_centroid
+from vibrotrack.pipeline.experiments.vibration import region_stats
 
 
 def _micro():
@@ -27,7 +31,7 @@ def test_report_and_files(micro_run):
     out, results = micro_run
     report = (out / "REPORT.md").read_text()
     for heading in ("## Summary", "## §3.5 Rotation speed", "## §4.1 Multicopter",
-                    "## Seed 000", "## Run time"):
+                    "## The fusion paper", "## Run time"):
         assert heading in report, heading
     # every figure the report links exists and is a PNG
     links = [ln.split("](")[1].rstrip(")") for ln in report.splitlines() if ln.startswith("![")]
@@ -47,7 +51,7 @@ def test_numbers_are_measured(micro_run):
     out, results = micro_run
     rot = {r["value"]: r for r in results["rotation"]["rows"]}
     # 37 rps (111 Hz) is in the 100-120 Hz band: the centre fan is extracted; 44 rps (132 Hz) is not
-    assert rot[37]["count"] > 0 and rot[37]["ratio"] > ex.FAN_PARAMS["theta2"]
+    assert rot[37]["count"] > 0 and rot[37]["ratio"] > FAN_PARAMS["theta2"]
     assert rot[44]["count"] < rot[37]["count"]
     assert results["rotation"]["band_rps"] == [37, 37]
     report = (out / "REPORT.md").read_text()
@@ -87,13 +91,29 @@ def test_region_stats_on_a_known_mask():
             "ratio": np.full(V.shape, 0.8, np.float32)}
     region = np.zeros_like(V)
     region[:, :15] = True
-    st = ex.region_stats(maps, region)
+    st = region_stats(maps, region)
     assert st["count"] == 20 and st["count_outside"] == 20
     assert st["width"] == 5 and st["height"] == 4
     assert st["K"] == pytest.approx(50.0) and st["ratio"] == pytest.approx(0.8)
     assert st["minor"] < st["major"]
-    empty = ex.region_stats({**maps, "V": np.zeros_like(V)}, region)
+    empty = region_stats({**maps, "V": np.zeros_like(V)}, region)
     assert empty["count"] == 0 and np.isnan(empty["ratio"])
+
+
+def test_trimmed_centroid_ignores_stray_pixels():
+    xs = np.array([10.0, 11, 12, 10, 11, 12, 90])
+    ys = np.array([20.0, 20, 20, 22, 22, 22, 5])
+    assert trimmed_centroid(xs, ys, 8) == pytest.approx((11.0, 21.0))
+    assert xs.mean() > 20  # the plain mean is pulled off by the stray pixel
+
+
+def test_report_cites_no_path_outside_the_repository(micro_run):
+    out, _ = micro_run
+    report = (out / "REPORT.md").read_text()
+    for word in ("SPEC", "seed", "synth_hfr.py", "synth_av.py"):
+        assert word not in report, word
+    assert "Pixel-Level and Robust Vibration Source Sensing" in report
+    assert "Visual Object Tracking by Fusion of Audio Imaging" in report
 
 
 def test_cli_rejects_bad_input(capsys):
@@ -102,7 +122,7 @@ def test_cli_rejects_bad_input(capsys):
     with pytest.raises(SystemExit):
         main(["experiments", "--only", "nonsense", "--out", "x"])
     assert "invalid choice" in capsys.readouterr().err
-    with pytest.raises(ex.InputError):
+    with pytest.raises(InputError):
         ex.make_config("huge")
-    with pytest.raises(ex.InputError, match="unknown experiment"):
+    with pytest.raises(InputError, match="unknown experiment"):
         ex.run_experiments(_micro(), "/tmp/unused-experiments-out", only=["nope"])

@@ -1,4 +1,4 @@
-"""``vibrotrack experiments``: rerun both seed papers' experiments on synthetic analogues.
+"""``vibrotrack experiments``: rerun the experiments of the vibration and the fusion papers on synthetic analogues.
 
 ::
 
@@ -18,7 +18,8 @@ def register(sub):
     from vibrotrack.pipeline.experiments import EXPERIMENTS
 
     p = sub.add_parser("experiments", help="rerun the papers' experiments on synthetic scenes; write a report",
-                       description="Rerun every experiment of both seed papers on synthetic analogues and write "
+                       description="Rerun every experiment of the vibration-source sensing paper and the "
+                                   "audio-visual fusion tracking paper on synthetic analogues and write "
                                    "DIR/REPORT.md with tables and figures beside the papers' numbers.")
     p.add_argument("--only", nargs="+", metavar="NAME", choices=list(EXPERIMENTS),
                    help="run only these experiments: " + ", ".join(EXPERIMENTS))
