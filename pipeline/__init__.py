@@ -3,14 +3,15 @@
 Names are loaded on first access, so ``import vibrotrack.pipeline`` is cheap and starts no Taichi.
 """
 
-from importlib import import_module
-
+from .lazy import lazy_exports
 from .errors import InputError  # noqa: F401
 
 # name -> submodule (PEP 562 lazy loading)
 _LAZY = {
     # vibration localisation
     "VibrationLocalizer": ".vibration.localizer",
+    "locate_to_folder": ".vibration.folder",
+    "LocateResult": ".vibration.folder",
     "open_source": ".io.sources",
     # template-matching fusion tracking
     "TemplateTracker": ".fusion.trackers",
@@ -21,6 +22,8 @@ _LAZY = {
     "VisibleParticleFilter": ".fusion.baselines",
     "load_maps": ".io.maps",
     "AlignedStream": ".fusion.alignment",
+    "track_to_folder": ".fusion.folder",
+    "TrackResult": ".fusion.folder",
     # scale-out on Dask (batches of recordings, tiles of one recording)
     "run_batch": ".scaleout.batch",
     "locate_recording": ".scaleout.batch",
@@ -48,13 +51,7 @@ _LAZY = {
 __all__ = sorted(["InputError", *_LAZY])
 
 
-def __getattr__(name):
-    mod = _LAZY.get(name)
-    if mod is None:
-        raise AttributeError(f"module 'vibrotrack.pipeline' has no attribute {name!r}")
-    value = getattr(import_module(mod, __name__), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _LAZY)[0]
 
 
 def __dir__():

@@ -1,5 +1,7 @@
 """Errors the command line reports as one line, without a traceback."""
 
+__all__ = ["InputError"]
+
 
 class InputError(ValueError):
     """Bad user input: a missing or unreadable file, a wrong parameter, frames that do not fit.

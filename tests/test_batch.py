@@ -365,10 +365,27 @@ def test_batch_cli_usage_errors(tmp_path, capsys):
     bad.write_text("file\nx.npy\n")
     assert cli_main(["batch", "locate", os.fspath(bad), "--out", os.fspath(tmp_path / "o")]) == 2
     assert "'recording'" in capsys.readouterr().err
-    with pytest.raises(batch.InputError, match="not an option"):
-        batch.command_args("locate", "x.npy", "o", {"f0": 1, "half_width": 1, "speed": 3})
+    with pytest.raises(batch.InputError, match="column 'speed' is not a parameter"):
+        batch.check_parameters("locate", {"f0": 1, "half_width": 1, "speed": 3})
     with pytest.raises(batch.InputError, match="whole batch"):
-        batch.command_args("locate", "x.npy", "o", {"f0": 1, "half_width": 1, "arch": "cpu"})
+        batch.check_parameters("locate", {"f0": 1, "half_width": 1, "arch": "cpu"})
+    assert batch.check_parameters("track", {"init": "1,2,3,4", "no-gate": None, "gate": "no", "compare": "vtm, vpf"}) \
+        == {"init": [1.0, 2.0, 3.0, 4.0], "gate": False, "compare": ["vtm", "vpf"]}
+    # a bad column is refused before anything runs, naming the manifest, the line and the column
+    recs = tmp_path / "recs"
+    recs.mkdir()
+    np.save(recs / "r.npy", _recording(1, T=20))
+    for header, cell, words in [("theta1", "abc", "line 3: column 'theta1': expected a number"),
+                                ("speed", "3", "line 3: column 'speed' is not a parameter"),
+                                ("video", "maybe", "line 3: column 'video': expected 1/0")]:
+        m = tmp_path / f"m_{header}.csv"
+        m.write_text(f"recording,name,{header}\nrecs/r.npy,a,\nrecs/r.npy,b,{cell}\n")
+        out = tmp_path / f"o_{header}"
+        assert cli_main(["batch", "locate", os.fspath(m), "--out", os.fspath(out), "--f0", "100",
+                         "--half-width", "20"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and os.fspath(m) in err[0] and words in err[0], err
+        assert not out.exists()
 
 
 # --------------------------------------------------------------------------- failures

@@ -125,10 +125,10 @@ def _bad_cases(tmp):
         "unreadable": ([tmp / "junk.mp4"], "cannot open as a video"),
         "no images": ([tmp / "empty", "--fps", "2000"], "holds no images"),
         "sizes": ([tmp / "sizes", "--fps", "2000"], "frame 7 is 24x20 pixels"),
-        "no fps": ([tmp / "bare.npy"], "give it with --fps"),
+        "no fps": ([tmp / "bare.npy"], "give it with fps"),
         "nyquist": ([tmp / "ok.npy", "--fps", "200"], "Nyquist"),
         "corrupt npy": ([tmp / "corrupt.npy", "--fps", "2000"], "not a readable .npy"),
-        "bad maps": ([tmp / "ok.npy", "--fps", "2000", "--maps", "a,b"], "--maps must be frame numbers"),
+        "bad maps": ([tmp / "ok.npy", "--fps", "2000", "--maps", "a,b"], "--maps: expected integers"),
     }
 
 
@@ -168,9 +168,9 @@ def test_demo(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, words", [
-    (["fan", "--out", "x.avi", "--frames", "4"], "--out must end in .npy"),
-    (["fan", "--out", "x.npy", "--frames", "4", "--tilt", "100"], "--tilt must be within 0..90"),
-    (["multicopter", "--out", "x.npy", "--frames", "4", "--flap-hz", "80,90"], "--flap-hz needs 4 frequencies"),
+    (["fan", "--out", "x.avi", "--frames", "4"], "out_npy must end in .npy"),
+    (["fan", "--out", "x.npy", "--frames", "4", "--tilt", "100"], "tilt must be within 0..90"),
+    (["multicopter", "--out", "x.npy", "--frames", "4", "--flap-hz", "80,90"], "flap_hz needs 4 frequencies"),
 ])
 def test_synth_bad_arguments(tmp_path, capsys, argv, words):
     argv = [str(tmp_path / a) if a.startswith("x.") else a for a in argv]

@@ -124,7 +124,7 @@ def test_bad_inputs(seq, tmp_path, capsys):
     _bad(capsys, base + ["--tracker", "kcf" if "kcf" not in __import__(
         "vibrotrack.pipeline.fusion.baselines", fromlist=["x"]).available_trackers() else "nope"], "tracker")
     _bad(capsys, base + ["--vibration", str(tmp_path / "square.npy")], "cannot be aligned")
-    _bad(capsys, base + ["--modalities", "acoustic"], "--modalities")
+    _bad(capsys, base + ["--modalities", "acoustic"], "modalities")
 
 
 def test_track_with_vibration_map_from_hfr_video(tmp_path):

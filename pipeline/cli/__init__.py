@@ -9,13 +9,14 @@ exit status 2; set ``VIBROTRACK_DEBUG=1`` to see the traceback instead.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
-import importlib.util
 import os
 import sys
+import warnings
 
 # Sub-command modules, in the order `vibrotrack --help` lists them.
-COMMANDS = ["demo", "locate", "track", "acoustic", "synth", "bench", "batch", "experiments", "info"]
+COMMANDS = ["demo", "locate", "track", "acoustic", "synth", "inspect", "bench", "batch", "experiments", "info"]
 
 
 def _version():
@@ -35,10 +36,7 @@ def build_parser():
     parser.add_argument("--version", action="version", version=f"vibrotrack {_version()}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        modname = f"vibrotrack.pipeline.cli.{name}"
-        if importlib.util.find_spec(modname) is None:
-            continue
-        importlib.import_module(modname).register(sub)
+        importlib.import_module(f"vibrotrack.pipeline.cli.{name}").register(sub)
     return parser
 
 
@@ -49,6 +47,69 @@ def add_arch_argument(parser):
         default=None,
         help="Taichi backend: cpu, cuda, vulkan, metal, gpu or auto (default: $VIBROTRACK_ARCH or cpu)",
     )
+
+
+def add_parameters(parser, table, optional=False):
+    """Add an option per :class:`~vibrotrack.pipeline.parameters.Parameter` of ``table``.
+
+    Values stay text (flags are bools) and are converted by :func:`parameter_values`, so a bad value
+    is reported on one line like any other input error. A flag whose default is ``True`` becomes
+    ``--no-NAME``; one whose default is ``None`` gets both ``--NAME`` and ``--no-NAME``.
+    ``optional``: nothing required and nothing set unless given (a batch's options, which
+    manifest columns complete).
+    """
+    for p in table.values():
+        absent = argparse.SUPPRESS if optional else None
+        text = p.help.replace("%", "%%")  # argparse formats help with %
+        if p.is_flag:
+            negative = "--no-" + p.option[2:]
+            if p.default is not True:
+                parser.add_argument(p.option, dest=p.name, action="store_true", help=text,
+                                    default=absent if optional else p.default)
+            if p.default is not False:
+                parser.add_argument(negative, dest=p.name, action="store_false",
+                                    help=f"the opposite of {p.option}" if p.default is None else f"switch off: {text}",
+                                    default=absent if optional else p.default)
+            continue
+        kwargs = {"dest": p.name, "help": text, "default": absent}
+        if p.choices is not None:
+            kwargs["choices"] = p.choices
+        if p.repeated:
+            kwargs.update(action="append", metavar=p.name.upper())
+        parser.add_argument(p.option, required=p.required and not optional, **kwargs)
+
+
+def parameter_values(args, table):
+    """The keyword arguments of ``table`` that ``args`` gives, converted (errors name the option)."""
+    from vibrotrack.pipeline.parameters import parse_parameters
+
+    given = {name: getattr(args, name) for name in table if getattr(args, name, None) is not None}
+    return parse_parameters(table, given, label=lambda key, p: table[key].option if p else repr(key))
+
+
+@contextlib.contextmanager
+def warnings_printed(command):
+    """Print every warning raised inside as ``vibrotrack COMMAND: warning: ...`` on stderr."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            yield
+        finally:
+            for w in caught:
+                print(f"vibrotrack {command}: warning: {w.message}", file=sys.stderr)
+
+
+def pair(text, sep, option, conv):
+    """``"A<sep>B"`` -> ``(conv(A), conv(B))``; ``None`` stays ``None``; InputError naming ``option``."""
+    from vibrotrack.pipeline.errors import InputError
+
+    if text is None:
+        return None
+    try:
+        a, b = (conv(v) for v in str(text).lower().replace(sep, ",").split(","))
+    except ValueError:
+        raise InputError(f"{option} must be two numbers like A{sep}B; got {text!r}") from None
+    return a, b
 
 
 def init_arch(arch):

@@ -9,22 +9,12 @@ overlay-free false-colour MP4 of the maps beside it).
 
 from __future__ import annotations
 
+from vibrotrack.pipeline.cli import add_arch_argument, pair
+
 __all__ = ["register", "run"]
 
 
-def _pair(text, sep, name, conv):
-    from vibrotrack.pipeline.errors import InputError
-
-    try:
-        a, b = (conv(v) for v in str(text).lower().replace(sep, ",").split(","))
-    except ValueError:
-        raise InputError(f"{name} must be two numbers like A{sep}B; got {text!r}") from None
-    return a, b
-
-
 def register(sub):
-    from vibrotrack.pipeline.cli import add_arch_argument
-
     p = sub.add_parser("acoustic", help="acoustic images from microphone-array signals (beamforming)",
                        description="Beamform microphone-array signals into one power map per video frame, "
                                    "on a grid registered with the camera's pixels.")
@@ -67,17 +57,17 @@ def run(args):
     signals, rate = A.read_signals(args.signals, sample_rate=args.sample_rate, fps=args.fps)
     if not args.fps > 0:
         raise InputError(f"--fps must be > 0; got {args.fps}")
-    w, h = _pair(args.image_size, "x", "--image-size", int)
+    w, h = pair(args.image_size, "x", "--image-size", int)
     offset = _pair3(args.camera_offset)
     cam = A.PinholeCamera(w, h, hfov=args.hfov, offset=offset)
-    shape = _pair(args.grid, "x", "--grid", int)
+    shape = pair(args.grid, "x", "--grid", int)
     region = None
     if args.region:
         try:
             region = tuple(float(v) for v in args.region.split(","))
         except ValueError:
             raise InputError(f"--region must be x0,y0,x1,y1; got {args.region!r}") from None
-    band = _pair(args.band, ",", "--band", float) if args.band else None
+    band = pair(args.band, ",", "--band", float) if args.band else None
     if not args.reference:
         init_arch(args.arch)
     maps = A.acoustic_maps(signals, mics, rate, args.fps, cam, shape, args.distance, region=region, db=args.db,

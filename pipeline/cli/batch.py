@@ -16,38 +16,18 @@ error.
 
 from __future__ import annotations
 
-import argparse
-
+from vibrotrack.pipeline.cli import add_arch_argument, add_parameters, parameter_values
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.fusion.folder import TRACK_PARAMETERS
+from vibrotrack.pipeline.scaleout.batch import run_batch
+from vibrotrack.pipeline.vibration.folder import LOCATE_PARAMETERS
 
-#: Options of the batch itself (not forwarded to the single command).
-_OWN = ("manifest", "out", "scheduler", "workers", "arch", "quiet", "batch_command", "func", "command")
+__all__ = ["register", "run"]
 
-
-def _copy_options(dst, src, skip=("out", "arch", "help")):
-    """Add the single command's options to ``dst`` (not required, absent unless given)."""
-    forwarded = []
-    for action in src._actions:
-        if not action.option_strings or action.dest in skip:
-            continue
-        kwargs = {"dest": action.dest, "default": argparse.SUPPRESS, "help": action.help}
-        if isinstance(action, argparse._StoreTrueAction):
-            kwargs["action"] = "store_true"
-        elif isinstance(action, argparse._StoreFalseAction):
-            kwargs["action"] = "store_false"
-        elif isinstance(action, argparse._AppendAction):
-            kwargs.update(action="append", type=action.type, metavar=action.metavar)
-        else:
-            kwargs.update(type=action.type, choices=action.choices, metavar=action.metavar, nargs=action.nargs)
-        dst.add_argument(*action.option_strings, **kwargs)
-        forwarded.append(action.dest)
-    return forwarded
+_TABLES = {"locate": LOCATE_PARAMETERS, "track": TRACK_PARAMETERS}
 
 
 def register(sub):
-    from vibrotrack.pipeline.scaleout.batch import command_parser
-    from vibrotrack.pipeline.cli import add_arch_argument
-
     p = sub.add_parser("batch", help="run locate or track over many recordings in parallel on Dask",
                        description="Process a manifest of recordings in parallel on a Dask cluster (a LocalCluster "
                                    "on this machine by default), one task per recording; per recording the files "
@@ -69,20 +49,14 @@ def register(sub):
                            help="worker processes of the local cluster (default: this machine's cores)")
         q.add_argument("--quiet", action="store_true", help="no line per finished recording")
         add_arch_argument(q)
-        try:
-            single = command_parser(name)
-        except ImportError:  # the single command is not installed: only the batch's own options
-            single = None
-        forwarded = _copy_options(q, single) if single is not None else []
-        q.set_defaults(func=run, _forwarded=forwarded)
+        add_parameters(q, _TABLES[name], optional=True)
+        q.set_defaults(func=run)
 
 
 def run(args):
-    from vibrotrack.pipeline.scaleout.batch import run_batch
-
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be >= 1; got {args.workers}")
-    options = {k: v for k, v in vars(args).items() if k in getattr(args, "_forwarded", ()) and k not in _OWN}
+    options = parameter_values(args, _TABLES[args.batch_command])
     rows = run_batch(args.manifest, args.out, args.batch_command, options=options, scheduler=args.scheduler,
                      workers=args.workers, arch=args.arch, progress=not args.quiet)
     counts = {s: sum(r["status"] == s for r in rows) for s in ("done", "skipped", "failed")}

@@ -1,22 +1,26 @@
 """``vibrotrack synth KIND``: synthetic scenes with known truth.
 
-``fan`` and ``multicopter`` (high-frame-rate scenes of the vibration paper, :mod:`vibrotrack.pipeline.synth.hfr`)
-write ``--out FILE.npy`` frames ``(T, H, W)`` uint8, ``FILE.csv`` (``frame,cx,cy``) and ``FILE.json``
+``fan`` and ``multicopter`` (high-frame-rate scenes of the vibration paper,
+:func:`vibrotrack.pipeline.synth.hfr.write_fan_scene` / ``write_multicopter_scene``) write
+``--out FILE.npy`` frames ``(T, H, W)`` uint8, ``FILE.csv`` (``frame,cx,cy``) and ``FILE.json``
 (the parameters); the same ``--seed`` gives the same files. The audio-visual kinds (``av-drone``,
-``av-speaker``, ``av-motorbike``) come from :mod:`vibrotrack.pipeline.synth.av` when it is installed.
+``av-speaker``, ``av-motorbike``, :func:`vibrotrack.pipeline.synth.av.make_av_sequence`) write a
+sequence folder.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
+import argparse
 
-__all__ = ["register", "run_fan", "run_multicopter"]
+from vibrotrack.pipeline.cli import add_arch_argument, init_arch, pair
+
+__all__ = ["register", "run_fan", "run_multicopter", "run_av"]
+
+#: ``vibrotrack synth`` options that are not keyword arguments of the scene writers.
+_OWN = ("command", "kind", "func", "out", "arch")
 
 
 def _size(text):
-    import argparse
-
     try:
         parts = [int(p) for p in text.lower().replace("x", ",").split(",") if p]
     except ValueError:
@@ -29,8 +33,6 @@ def _size(text):
 
 
 def _floats(text):
-    import argparse
-
     if text.strip().lower() in ("", "none"):
         return []
     try:
@@ -58,7 +60,8 @@ def register(sub):
     kinds = p.add_subparsers(dest="kind", metavar="KIND")
     kinds.required = True
 
-    f = kinds.add_parser("fan", help="rotating fans at 2000 fps (the vibration paper §3)")
+    f = kinds.add_parser("fan", help="rotating fans at 2000 fps (the vibration paper §3)",
+                         argument_default=argparse.SUPPRESS)
     _common(f, (128, 128), 2000.0, 0.3)
     f.add_argument("--rps", type=float, default=37.0, help="target fan revolutions per second (default 37)")
     f.add_argument("--blades", type=int, default=3, help="blades per fan (default 3)")
@@ -75,7 +78,8 @@ def register(sub):
     f.add_argument("--motion-period", type=float, default=1.5, help="period of the motions, s (default 1.5)")
     f.set_defaults(func=run_fan)
 
-    m = kinds.add_parser("multicopter", help="flying quadcopter at 1000 fps over a cluttered scene (the vibration paper §4)")
+    m = kinds.add_parser("multicopter", help="flying quadcopter at 1000 fps over a cluttered scene (the vibration paper §4)",
+                         argument_default=argparse.SUPPRESS)
     _common(m, (192, 192), 1000.0, 0.5)
     m.add_argument("--background", choices=["trees-and-building", "walking-persons", "black"],
                    default="trees-and-building")
@@ -85,8 +89,29 @@ def register(sub):
     m.add_argument("--prop-radius", type=float, default=5.0, help="propeller radius, px (default 5)")
     m.set_defaults(func=run_multicopter)
 
-    if importlib.util.find_spec("vibrotrack.pipeline.synth.av") is not None:
-        importlib.import_module("vibrotrack.pipeline.synth.av").register(kinds)
+    _register_av(kinds)
+
+
+def _register_av(kinds):
+    from vibrotrack.pipeline.synth.av import KINDS
+
+    helps = {"av-drone": "drone in a reverberant room, propellers the only sound (the fusion paper seq. 1)",
+             "av-speaker": "speaker's face among other talking people, occlusions (the fusion paper seq. 2)",
+             "av-motorbike": "small far motorbike behind trees, wind and traffic (the fusion paper seq. 3)"}
+    for kind in KINDS:
+        p = kinds.add_parser(kind, help=helps[kind], description=f"Write the synthetic audio-visual sequence {kind}: "
+                             "visible.npy, acoustic.npy, signals.npy, geometry.xml, groundtruth.txt, meta.json.")
+        p.add_argument("--out", required=True, help="output folder")
+        p.add_argument("--quick", action="store_true", help="small and short (320x240, 1.5 s, 32 mics), for tests")
+        p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+        p.add_argument("--array", default=None, help="64 (Acoular array_64, default), 128 (IIT-like) or an XML file")
+        p.add_argument("--duration", type=float, default=None, help="seconds (default 6.25; quick 1.5)")
+        p.add_argument("--size", default=None, help="video size WxH (default 640x480; quick 320x240)")
+        p.add_argument("--map-shape", default=None, help="acoustic grid HxW (default video size / 8)")
+        p.add_argument("--band", default=None, help="beamforming band FMIN,FMAX in Hz (default per kind)")
+        p.add_argument("--db", action="store_true", help="store the maps in dB")
+        add_arch_argument(p)
+        p.set_defaults(func=run_av, kind=kind)
 
 
 def _report(kind, info):
@@ -95,66 +120,35 @@ def _report(kind, info):
           f"{info['truth']}, {info['params']}")
 
 
-def fan_kwargs(args):
-    """Keyword arguments of :func:`render_fan_scene` from the parsed ``synth fan`` options."""
-    from vibrotrack.pipeline.errors import InputError
-    from vibrotrack.pipeline.synth.hfr import fan_scene_defaults
-
-    if args.blades < 1:
-        raise InputError(f"--blades must be >= 1; got {args.blades}")
-    if not 0 <= args.tilt <= 90:
-        raise InputError(f"--tilt must be within 0..90 degrees; got {args.tilt}")
-    if args.fps <= 0:
-        raise InputError(f"--fps must be > 0; got {args.fps}")
-    fans = fan_scene_defaults(args.size)
-    target = fans[0]
-    target.rps, target.blades, target.tilt_deg, target.axis_deg = args.rps, args.blades, args.tilt, args.axis
-    if args.radius is not None:
-        if args.radius <= 0:
-            raise InputError(f"--radius must be > 0 px; got {args.radius}")
-        for fan in fans:
-            fan.radius = args.radius
-    if args.fan_motion:
-        target.path = {"kind": "sine", "amplitude": (args.fan_motion, 0.0), "period_s": args.motion_period}
-    others = []
-    for rps, fan in zip(args.distractors, fans[1:]):
-        fan.rps, fan.blades = rps, args.blades
-        others.append(fan)
-    if len(args.distractors) > 2:
-        raise InputError(f"--distractors takes at most 2 fans (left, right); got {len(args.distractors)}")
-    kw = dict(size=args.size, fps=args.fps, duration=args.duration, n_frames=args.frames, fans=[target, *others],
-              background=args.background, brightness=args.brightness, blur_sigma=args.blur, scale=args.scale,
-              seed=args.seed)
-    if args.background_motion:
-        kw["background_motion"] = {"kind": "sine", "amplitude": (args.background_motion, 0.0),
-                                   "period_s": args.motion_period}
-    if args.noise is not None:
-        kw["noise"] = args.noise
-    return kw
+def _given(args):
+    """The scene writer's keyword arguments the command line gave."""
+    return {k: v for k, v in vars(args).items() if k not in _OWN}
 
 
 def run_fan(args):
-    from vibrotrack.pipeline.synth.hfr import render_fan_scene, write_scene
+    from vibrotrack.pipeline.synth.hfr import write_fan_scene
 
-    info = write_scene(args.out, render_fan_scene, **fan_kwargs(args))
-    _report("fan", info)
+    _report("fan", write_fan_scene(args.out, **_given(args)))
     return 0
 
 
 def run_multicopter(args):
-    from vibrotrack.pipeline.errors import InputError
-    from vibrotrack.pipeline.synth.hfr import render_multicopter_scene, write_scene
+    from vibrotrack.pipeline.synth.hfr import write_multicopter_scene
 
-    if len(args.flap_hz) != 4:
-        raise InputError(f"--flap-hz needs 4 frequencies (one per propeller); got {len(args.flap_hz)}")
-    if args.fps <= 0:
-        raise InputError(f"--fps must be > 0; got {args.fps}")
-    kw = dict(size=args.size, fps=args.fps, duration=args.duration, n_frames=args.frames,
-              background=args.background, people=args.people, flap_hz=tuple(args.flap_hz),
-              prop_radius=args.prop_radius, brightness=args.brightness, blur_sigma=args.blur, scale=args.scale,
-              seed=args.seed)
-    if args.noise is not None:
-        kw["noise"] = args.noise
-    info = write_scene(args.out, render_multicopter_scene, **kw)
-    _report("multicopter", info)
+    _report("multicopter", write_multicopter_scene(args.out, **_given(args)))
+    return 0
+
+
+def run_av(args):
+    from vibrotrack.pipeline.synth.av import make_av_sequence
+
+    init_arch(args.arch)
+    res = make_av_sequence(args.kind, args.out, quick=args.quick, seed=args.seed, array=args.array,
+                           size=pair(args.size, "x", "--size", int), duration=args.duration,
+                           map_shape=pair(args.map_shape, "x", "--map-shape", int),
+                           band=pair(args.band, ",", "--band", float), db=args.db)
+    m = res["meta"]
+    print(f"vibrotrack synth {args.kind}: wrote {args.out} ({m['n_visible']} frames {m['video_size'][0]}x"
+          f"{m['video_size'][1]}, {m['n_acoustic']} maps {m['map_shape'][0]}x{m['map_shape'][1]}, "
+          f"{m['array']['n_mics']} mics; {sum(m['timing_s'].values()):.1f} s)")
     return 0

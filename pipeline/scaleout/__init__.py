@@ -1,1 +1,27 @@
-"""TODO"""
+"""Scale-out on Dask: worker set-up, batches of recordings, tiles of one recording.
+
+* :mod:`.workers` — :func:`dask_client`, :func:`local_cluster`, :func:`worker_init`;
+* :mod:`.batch` — :func:`run_batch` over a manifest, one task per recording
+  (:func:`locate_recording`, :func:`track_recording`);
+* :mod:`.tiling` — :func:`tiled_feature`, :func:`locate_tiled`, :func:`surfaces_parallel`,
+  :func:`track_parallel`.
+"""
+
+from vibrotrack.pipeline.lazy import lazy_exports
+
+_LAZY = {
+    "dask_client": ".workers",
+    "local_cluster": ".workers",
+    "worker_init": ".workers",
+    "run_batch": ".batch",
+    "locate_recording": ".batch",
+    "track_recording": ".batch",
+    "tiled_feature": ".tiling",
+    "locate_tiled": ".tiling",
+    "surfaces_parallel": ".tiling",
+    "track_parallel": ".tiling",
+}
+
+__all__ = sorted(_LAZY)
+
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)

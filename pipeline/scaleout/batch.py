@@ -24,7 +24,6 @@ from __future__ import annotations
 import contextlib
 import csv
 import glob as _glob
-import io
 import os
 import shutil
 import time
@@ -33,6 +32,7 @@ import uuid
 from pathlib import Path
 
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.parameters import parse_parameters
 from vibrotrack.pipeline.scaleout.workers import check_client, dask_client, worker_init
 
 __all__ = [
@@ -41,7 +41,7 @@ __all__ = [
     "run_batch",
     "locate_recording",
     "track_recording",
-    "command_args",
+    "check_parameters",
     "INDEX_FIELDS",
 ]
 
@@ -76,17 +76,18 @@ def read_manifest(manifest):
     Returns
     -------
     list of dict
-        ``{"recording": path, "name": str, "params": {option: value}}``, names unique.
+        ``{"recording": path, "name": str, "params": {column: value}, "where": str}``, names unique;
+        ``where`` names the row for messages (``"manifest m.csv, line 3"``).
 
     Raises
     ------
     InputError
         Missing file, no ``recording`` column, no match for a glob, duplicate names.
     """
-    rows = []
+    rows = []  # (where, row)
     if isinstance(manifest, (list, tuple)):
-        for item in manifest:
-            rows.append(dict(item) if isinstance(item, dict) else {"recording": os.fspath(item)})
+        for k, item in enumerate(manifest):
+            rows.append((f"manifest item {k}", dict(item) if isinstance(item, dict) else {"recording": os.fspath(item)}))
         base = Path.cwd()
     else:
         text = os.fspath(manifest)
@@ -106,10 +107,10 @@ def read_manifest(manifest):
                     if not row.get(col):
                         raise InputError(f"manifest {text}, line {i}: empty '{col}' cell")
                     row["recording"] = row.pop(col)
-                    rows.append(row)
+                    rows.append((f"manifest {text}, line {i}", row))
         elif any(c in text for c in "*?["):
             base = Path.cwd()
-            rows = [{"recording": p} for p in sorted(_glob.glob(text))]
+            rows = [(p, {"recording": p}) for p in sorted(_glob.glob(text))]
             if not rows:
                 raise InputError(f"no recording matches the pattern {text!r}")
         elif os.path.exists(text):
@@ -117,7 +118,7 @@ def read_manifest(manifest):
         else:
             raise InputError(f"manifest {text} does not exist (give a .csv file or a glob pattern)")
     out, seen = [], {}
-    for row in rows:
+    for where, row in rows:
         rec = os.fspath(row.pop("recording"))
         path = rec if os.path.isabs(rec) else os.fspath(base / rec)
         name = _safe_name(row.pop("name", "") or Path(rec.rstrip("/\\")).stem or Path(rec).name)
@@ -126,7 +127,7 @@ def read_manifest(manifest):
                              "(add a 'name' column to the manifest)")
         seen[name] = rec
         params = {k: v for k, v in row.items() if k and not (isinstance(v, str) and v == "")}
-        out.append({"recording": path, "name": name, "params": params})
+        out.append({"recording": path, "name": name, "params": params, "where": where})
     if not out:
         raise InputError(f"manifest {manifest} lists no recording")
     return out
@@ -199,7 +200,7 @@ def process_recording(command, recording, name, out_root, params=None, arch=None
         worker_init(arch)
         tmp.mkdir(parents=True)
         info = _runner_for(command)(recording, os.fspath(tmp), **(params or {})) or {}
-        frames = info.get("frames") if isinstance(info, dict) else None
+        frames = info.get("frames") if isinstance(info, dict) else getattr(info, "frames", None)
         _repoint_paths(tmp, final)
         try:
             os.rename(tmp, final)  # atomic; fails if another attempt finished first
@@ -220,82 +221,73 @@ def process_recording(command, recording, name, out_root, params=None, arch=None
     return row
 
 
-#: Options a manifest row may not set (one backend per worker process; the output is the batch's).
-_BATCH_WIDE = ("arch", "out", "help")
+#: Keyword arguments a manifest row may not set (one backend per worker process; the output is the batch's).
+_BATCH_WIDE = ("arch", "out")
 
 
-def command_parser(command):
-    """The single command's own ``argparse`` parser (``vibrotrack locate`` / ``vibrotrack track``)."""
-    import argparse
-    import importlib
+def _table(command):
+    from vibrotrack.pipeline.fusion.folder import TRACK_PARAMETERS
+    from vibrotrack.pipeline.vibration.folder import LOCATE_PARAMETERS
 
-    mod = importlib.import_module(f"vibrotrack.pipeline.cli.{command}")
-    sub = argparse.ArgumentParser(prog="vibrotrack").add_subparsers()
-    mod.register(sub)
-    return sub.choices[command]
+    try:
+        return {"locate": LOCATE_PARAMETERS, "track": TRACK_PARAMETERS}[command]
+    except KeyError:
+        raise InputError(f"batch command must be 'locate' or 'track'; got {command!r}") from None
 
 
-def _option_argv(parser, command, params):
-    """``--option value`` words for ``params`` (long option names with ``-`` or ``_``; values typed
-    or strings; a flag takes a bool or ``1/0, true/false, yes/no``)."""
-    by_dest = {}
-    for a in parser._actions:
-        if a.option_strings:
-            by_dest.setdefault(a.dest, []).append(a)
-    argv = []
-    for key, value in (params or {}).items():
-        dest = str(key).strip().lstrip("-").replace("-", "_")
-        actions = by_dest.get(dest)
-        if dest in _BATCH_WIDE and actions:
-            raise InputError(f"{key!r} is set for the whole batch, not per recording")
-        if not actions:
-            known = ", ".join(sorted(d for d in by_dest if d not in _BATCH_WIDE))
-            raise InputError(f"{key!r} is not an option of `vibrotrack {command}` (options: {known})")
-        flags = [a for a in actions if a.nargs == 0]
-        if flags:  # --video, --no-gate, --progress / --no-progress
-            if isinstance(value, bool) or value is None:
-                on = value
-            else:
-                text = str(value).strip().lower()
-                if text not in ("1", "0", "true", "false", "yes", "no", "on", "off", "y", "n"):
-                    raise InputError(f"{key!r} is a flag: give 1/0, true/false or yes/no; got {value!r}")
-                on = text in ("1", "true", "yes", "on", "y")
-            for a in flags:
-                if a.const is on:
-                    argv.append(max(a.option_strings, key=len))
-                    break
-            continue
-        action = actions[0]
-        opt = max(action.option_strings, key=len)
-        for v in (value if isinstance(value, (list, tuple)) else [value]):
-            argv += [opt, repr(v) if isinstance(v, float) else str(v)]
-    return argv
+def check_parameters(command, params, where=""):
+    """One recording's parameters (name -> value or text) as the keyword arguments of ``command``.
+
+    Parameters
+    ----------
+    command : {"locate", "track"}
+        :data:`~vibrotrack.pipeline.vibration.folder.LOCATE_PARAMETERS` or
+        :data:`~vibrotrack.pipeline.fusion.folder.TRACK_PARAMETERS` types them.
+    params : dict
+        Names with ``_`` or ``-``; text values (a manifest's cells) are converted.
+    where : str
+        Where the values come from, for messages (``"manifest m.csv, line 3"``).
+
+    Returns
+    -------
+    dict
+        Typed keyword arguments.
+
+    Raises
+    ------
+    InputError
+        A name the command does not take, one set for the whole batch, or a value of the wrong
+        type; the message names ``where`` and the column.
+    """
+    lead = f"{where}: " if where else ""
+    for key in params:
+        if str(key).strip().lstrip("-").replace("-", "_") in _BATCH_WIDE:
+            raise InputError(f"{lead}column {key!r} is set for the whole batch, not per recording")
+    return parse_parameters(_table(command), params, where=where)
 
 
 def _sequence_defaults(folder, params):
-    """``vibrotrack track`` options for a sequence folder as ``vibrotrack synth av-*`` writes it
-    (``visible.npy``, ``acoustic.npy``, ``groundtruth.txt``, ``meta.json``), for the options the
-    manifest row does not give."""
+    """``track_to_folder`` parameters for a sequence folder as ``vibrotrack synth av-*`` writes it
+    (``visible.npy``, ``acoustic.npy``, ``groundtruth.txt``, ``meta.json``), for those ``params``
+    does not give; ``visible`` is the visible video's path."""
     import json
 
-    given = {str(k).strip().lstrip("-").replace("-", "_") for k in params}
     folder = Path(folder)
     out = {}
     meta = {}
     with contextlib.suppress(OSError, ValueError):
         meta = json.loads((folder / "meta.json").read_text())
     visible = sorted(folder.glob("visible.*"))
-    if "visible" not in given:
-        if not visible:
-            raise InputError(f"{folder}: a sequence folder needs a visible.* file (or give a 'visible' column)")
-        out["visible"] = os.fspath(visible[0])
+    if not visible:
+        raise InputError(f"{folder}: a sequence folder needs a visible.* file")
+    out["visible"] = os.fspath(visible[0])
     acoustic = sorted(folder.glob("acoustic.*"))
-    if "audio" not in given and acoustic:
+    if "audio" not in params and acoustic:
         out["audio"] = os.fspath(acoustic[0])
     gt = folder / "groundtruth.txt"
-    if "groundtruth" not in given and gt.is_file():
+    if "groundtruth" not in params and gt.is_file():
         out["groundtruth"] = os.fspath(gt)
-    if "init" not in given:
+    if "init" not in params:
         src = Path(out.get("groundtruth") or params.get("groundtruth") or gt)
         first = ""
         with contextlib.suppress(OSError):
@@ -303,103 +295,58 @@ def _sequence_defaults(folder, params):
         if not first:
             raise InputError(f"{folder}: no initial box: give an 'init' column (x,y,w,h) or a groundtruth.txt")
         out["init"] = first
-    if "fps" not in given and meta.get("fps_visible"):
+    if "fps" not in params and meta.get("fps_visible"):
         out["fps"] = float(meta["fps_visible"])
-    if "audio_fps" not in given and meta.get("fps_acoustic") and ("audio" in out or "audio" in given):
+    if "audio_fps" not in params and meta.get("fps_acoustic") and ("audio" in out or "audio" in params):
         out["audio_fps"] = float(meta["fps_acoustic"])
     return out
 
 
-def command_args(command, recording, out_dir, params=None):
-    """The single command's parsed arguments for one recording: its own parser, its defaults.
-
-    ``locate``: the recording is the input. ``track``: the recording is the visible video, or a
-    sequence folder (``visible.*``, ``acoustic.*``, ``groundtruth.txt``, ``meta.json`` as
-    ``vibrotrack synth av-*`` writes them) whose files fill the options the row leaves out.
-
-    Raises
-    ------
-    InputError
-        An unknown option, or a value the command's parser rejects (its message).
-    """
+def _worker_arch():
+    """The worker's backend (:func:`worker_init`), not its environment's, once initialised."""
     from vibrotrack import kernels
 
-    params = dict(params or {})
-    parser = command_parser(command)
-    if command == "locate":
-        argv = [os.fspath(recording), "--out", os.fspath(out_dir)]
-        if not any(str(k).strip().lstrip("-").replace("-", "_") == "progress" for k in params):
-            params["progress"] = False  # no progress bars from the workers unless asked
-    elif command == "track":
-        if os.path.isdir(recording):
-            params = {**_sequence_defaults(recording, params), **params}
-        elif "visible" not in {str(k).replace("-", "_") for k in params}:
-            params["visible"] = os.fspath(recording)
-        argv = ["--out", os.fspath(out_dir)]
-    else:
-        raise InputError(f"batch command must be 'locate' or 'track'; got {command!r}")
-    argv += _option_argv(parser, command, params)
-    err = io.StringIO()
-    try:
-        with contextlib.redirect_stderr(err):
-            args = parser.parse_args(argv)
-    except SystemExit:
-        lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
-        msg = lines[-1] if lines else f"bad options {params}"
-        raise InputError(msg.split(": error: ", 1)[-1]) from None
-    args.command = command
-    if getattr(args, "arch", None) is None and kernels.is_initialized():
-        args.arch = kernels.current_arch()  # the worker's backend (worker_init), not its environment's
-    return args
-
-
-def _run_single_command(command, recording, out_dir, params):
-    args = command_args(command, recording, out_dir, params)
-    with contextlib.redirect_stdout(io.StringIO()):
-        rc = args.func(args)
-    if rc not in (None, 0):
-        raise RuntimeError(f"vibrotrack {command} exited with status {rc}")
-    return {"frames": _frames_written(command, out_dir)}
-
-
-def _frames_written(command, out_dir):
-    """Frames the single command processed, read back from its files (None if unknown)."""
-    import json
-
-    with contextlib.suppress(OSError, ValueError, KeyError, TypeError):
-        if command == "locate":
-            return int(json.loads((Path(out_dir) / "summary.json").read_text())["frames"])
-        if command == "track":
-            return sum(1 for ln in (Path(out_dir) / "boxes.txt").read_text().splitlines() if ln.strip())
-    return None
+    return kernels.current_arch() if kernels.is_initialized() else None
 
 
 def locate_recording(recording, out_dir, **params):
-    """``vibrotrack locate RECORDING --out OUT_DIR [options]`` as a function: the same code, the same files.
+    """:func:`~vibrotrack.pipeline.vibration.folder.locate_to_folder` with parameters as values or text.
 
     Parameters
     ----------
     recording : str or path
     out_dir : str or path
     **params
-        The command's options by their long names (``f0=110``, ``half_width=10``, ``video=True``...),
-        as values or strings (a manifest's cells).
+        Its keyword arguments (``f0=110``, ``half_width="10"``, ``video=True``...), as values or
+        text (a manifest's cells). No progress bar unless ``progress`` is given.
 
     Returns
     -------
-    dict
-        ``{"frames": n}``.
+    LocateResult
     """
-    return _run_single_command("locate", recording, out_dir, params)
+    from vibrotrack.pipeline.vibration.folder import locate_to_folder
+
+    kwargs = {"progress": False, **check_parameters("locate", params, where=os.fspath(recording))}
+    return locate_to_folder(recording, out_dir, arch=_worker_arch(), **kwargs)
 
 
 def track_recording(recording, out_dir, **params):
-    """``vibrotrack track --visible ... --out OUT_DIR [options]`` as a function: the same code, the same files.
+    """:func:`~vibrotrack.pipeline.fusion.folder.track_to_folder` with parameters as values or text.
 
-    ``recording`` is the visible video, or a sequence folder (see :func:`command_args`).
-    Returns ``{"frames": n}``.
+    ``recording`` is the visible video, or a sequence folder (``visible.*``, ``acoustic.*``,
+    ``groundtruth.txt``, ``meta.json`` as ``vibrotrack synth av-*`` writes them) whose files give
+    the parameters ``params`` leaves out. Returns the
+    :class:`~vibrotrack.pipeline.fusion.folder.TrackResult`.
     """
-    return _run_single_command("track", recording, out_dir, params)
+    from vibrotrack.pipeline.fusion.folder import track_to_folder
+
+    kwargs = check_parameters("track", params, where=os.fspath(recording))
+    visible = recording
+    if os.path.isdir(recording):
+        found = _sequence_defaults(recording, kwargs)
+        visible = found.pop("visible")
+        kwargs = {**check_parameters("track", found, where=os.fspath(recording)), **kwargs}
+    return track_to_folder(visible, out_dir, arch=_worker_arch(), **kwargs)
 
 
 # --------------------------------------------------------------------------- batches
@@ -452,8 +399,11 @@ def run_batch(manifest, out, command="locate", *, options=None, client=None, sch
         are ``skipped`` (their frames and seconds carried over from the previous index).
     """
     records = read_manifest(manifest)
-    if not callable(command):
-        _runner_for(command)
+    base = dict(options or {})
+    if not callable(command):  # every row's parameters are checked before anything runs
+        base = check_parameters(command, base, where="batch options")
+        for rec in records:
+            rec["params"] = check_parameters(command, rec["params"], where=rec["where"])
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     index_path = out / "index.csv"
@@ -467,7 +417,6 @@ def run_batch(manifest, out, command="locate", *, options=None, client=None, sch
                                  "seconds": old.get("seconds", ""), "error": ""}
         else:
             todo.append(rec)
-    base = dict(options or {})
     if todo:
         with contextlib.ExitStack() as stack:
             if client is None:

@@ -10,7 +10,7 @@ and the per-frame reductions combined afterwards:
   sums are shifted by ``count * offset``);
 * the inclusive box is the min / max of the tiles' boxes (tiles without a pixel left out);
 * the centroid is ``sum x / count`` in float64, the same expression the one-process reduction
-  uses (:func:`vibrotrack.kernels._ref_vibration.reduce_mask`).
+  uses (:func:`vibrotrack.kernels.reference.reduce_mask`).
 
 Every step is integer arithmetic, so the combined result equals the one-process result bit for bit
 when both read the recording in the same time chunks (the filter state is carried in float32
@@ -32,9 +32,19 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from vibrotrack import kernels
+from vibrotrack.kernels import FeatureResult
+from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.fusion.trackers import FusionTracker
+from vibrotrack.pipeline.io.sources import open_source
+from vibrotrack.pipeline.scaleout.workers import check_client, worker_init
+from vibrotrack.pipeline.vibration.localizer import LocalizationResult, VibrationLocalizer, chunk_table
 
 __all__ = [
     "tile_grid",
@@ -142,8 +152,6 @@ def _chunks_of(frames, tile, chunk, fps):
     converted exactly as the localiser converts them (colour to luminance, float64 to float32:
     both per pixel, so cutting the tile before or after converting gives the same values).
     """
-    from vibrotrack.pipeline.io.sources import open_source
-
     y0, y1, x0, x1 = tile
     with open_source(os.fspath(frames) if isinstance(frames, os.PathLike) else frames, fps=fps) as src:
         for ch in src.chunks(size=chunk):
@@ -180,10 +188,6 @@ def feature_tile(frames, tile, sos, n0, nf, theta1, theta2, settle=None, chunk=2
     -------
     TilePartial
     """
-    from vibrotrack import kernels
-
-    from vibrotrack.pipeline.scaleout.workers import worker_init
-
     worker_init(arch)
     y0, y1, x0, x1 = (int(v) for v in tile)
     h, w = y1 - y0, x1 - x0
@@ -226,8 +230,6 @@ def combine_tiles(partials, frame_shape):
         Equal, field for field, to one :class:`~vibrotrack.kernels.VibrationFeature` over the
         whole frame fed the same chunks (maps stitched from the tiles' pieces).
     """
-    from vibrotrack.kernels import FeatureResult
-
     H, W = (int(s) for s in frame_shape)
     if not partials:
         raise ValueError("no tiles to combine")
@@ -276,8 +278,6 @@ def combine_tiles(partials, frame_shape):
 
 
 def _frame_shape_of(frames, fps):
-    from vibrotrack.pipeline.io.sources import open_source
-
     if not isinstance(frames, (str, os.PathLike, np.ndarray)):
         raise TypeError(f"frames must be an array (T, H, W) or the path of a recording; got {type(frames).__name__}")
     with open_source(frames, fps=fps) as src:
@@ -321,8 +321,6 @@ def tiled_feature(frames, sos, n0, nf, theta1, theta2, *, tiles=2, settle=None, 
     if client is None:
         partials = [feature_tile(frames, t, *args) for t in grid]
         return combine_tiles(partials, frame_shape)
-    from vibrotrack.pipeline.scaleout.workers import check_client
-
     check_client(client)
     futures = []
     for t in grid:
@@ -357,10 +355,6 @@ def surfaces_block(frames, template, region=None, keep_surfaces=True, arch=None)
     stats : SurfaceStats
         Arrays ``(T,)``.
     """
-    from vibrotrack import kernels
-
-    from vibrotrack.pipeline.scaleout.workers import worker_init
-
     worker_init(arch)
     frames = np.asarray(frames)
     template = np.asarray(template)
@@ -415,8 +409,6 @@ def surfaces_parallel(frames, template, *, region=None, block=32, keep_surfaces=
     if client is None:
         outs = [surfaces_block(frames[s:s + block], template, region, keep_surfaces, arch) for s in starts]
     else:
-        from vibrotrack.pipeline.scaleout.workers import check_client
-
         check_client(client)
         # hash=False: a fresh key per call (content keys race with the release of an earlier
         # identical scatter: "lost dependencies")
@@ -456,12 +448,6 @@ def locate_tiled(source, localizer=None, *, tiles=2, chunk=256, maps=None, clien
     LocalizationResult
         ``elapsed_s`` is the wall time of the tiled feature (all workers), ``wall_s`` the whole call.
     """
-    import time
-
-    from vibrotrack.pipeline.errors import InputError
-    from vibrotrack.pipeline.vibration.localizer import LocalizationResult, VibrationLocalizer, chunk_table
-    from vibrotrack.pipeline.io.sources import open_source
-
     t_start = time.perf_counter()
     if localizer is None:
         localizer = VibrationLocalizer(**localizer_params)
@@ -575,10 +561,6 @@ def track_parallel(frames, box, *, block=32, client=None, arch=None, **options):
         ``T`` steps, identical to ``tracker.start(frame 0)`` then ``tracker.step_batch`` over the
         rest in blocks of ``block`` frames.
     """
-    from collections.abc import Mapping
-
-    from vibrotrack.pipeline.fusion.trackers import FusionTracker
-
     if not isinstance(frames, Mapping) or not frames:
         raise ValueError("frames must be a non-empty mapping modality name -> (T, H, W[, 3]) stack")
     stacks = {n: _matcher_dtype(f) for n, f in frames.items()}
@@ -606,8 +588,6 @@ def track_parallel(frames, box, *, block=32, client=None, arch=None, **options):
         raise RuntimeError("unexpected number of matchers")
     starts = list(range(1, T, block))
     if client is not None:
-        from vibrotrack.pipeline.scaleout.workers import check_client
-
         check_client(client)
     for name, m in zip(names, registry):
         st = stacks[name]

@@ -46,7 +46,7 @@ import numpy as np
 from vibrotrack.pipeline.acoustic.imaging import PinholeCamera, default_geometry, focus_grid, iit_like_geometry, read_geometry, write_geometry
 from vibrotrack.pipeline.errors import InputError
 
-__all__ = ["KINDS", "make_av_sequence", "register", "simulate_array"]
+__all__ = ["KINDS", "make_av_sequence", "simulate_array"]
 
 KINDS = ("av-drone", "av-speaker", "av-motorbike")
 
@@ -643,52 +643,3 @@ def make_av_sequence(kind, out_dir, quick=False, seed=0, *, array=None, size=Non
         print(f"  video {meta['timing_s']['video']:.1f} s, signals {meta['timing_s']['signals']:.1f} s, "
               f"maps {meta['timing_s']['maps']:.1f} s")
     return {"paths": {k: str(v) for k, v in paths.items()}, "meta": meta}
-
-
-# ------------------------------------------------------------------ command line
-def register(kinds):
-    """Add ``av-drone``, ``av-speaker``, ``av-motorbike`` to ``vibrotrack synth``'s sub-parsers."""
-    from vibrotrack.pipeline.cli import add_arch_argument
-
-    helps = {"av-drone": "drone in a reverberant room, propellers the only sound (the fusion paper seq. 1)",
-             "av-speaker": "speaker's face among other talking people, occlusions (the fusion paper seq. 2)",
-             "av-motorbike": "small far motorbike behind trees, wind and traffic (the fusion paper seq. 3)"}
-    for kind in KINDS:
-        p = kinds.add_parser(kind, help=helps[kind], description=f"Write the synthetic audio-visual sequence {kind}: "
-                             "visible.npy, acoustic.npy, signals.npy, geometry.xml, groundtruth.txt, meta.json.")
-        p.add_argument("--out", required=True, help="output folder")
-        p.add_argument("--quick", action="store_true", help="small and short (320x240, 1.5 s, 32 mics), for tests")
-        p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-        p.add_argument("--array", default=None, help="64 (Acoular array_64, default), 128 (IIT-like) or an XML file")
-        p.add_argument("--duration", type=float, default=None, help="seconds (default 6.25; quick 1.5)")
-        p.add_argument("--size", default=None, help="video size WxH (default 640x480; quick 320x240)")
-        p.add_argument("--map-shape", default=None, help="acoustic grid HxW (default video size / 8)")
-        p.add_argument("--band", default=None, help="beamforming band FMIN,FMAX in Hz (default per kind)")
-        p.add_argument("--db", action="store_true", help="store the maps in dB")
-        add_arch_argument(p)
-        p.set_defaults(func=_run, kind=kind)
-
-
-def _pair(text, sep, name, conv=int):
-    if text is None:
-        return None
-    try:
-        a, b = (conv(v) for v in str(text).lower().replace(sep, ",").split(","))
-    except ValueError:
-        raise InputError(f"{name} must be two numbers like A{sep}B; got {text!r}") from None
-    return a, b
-
-
-def _run(args):
-    from vibrotrack.pipeline.cli import init_arch
-
-    init_arch(args.arch)
-    res = make_av_sequence(args.kind, args.out, quick=args.quick, seed=args.seed, array=args.array,
-                           size=_pair(args.size, "x", "--size"), duration=args.duration,
-                           map_shape=_pair(args.map_shape, "x", "--map-shape"),
-                           band=_pair(args.band, ",", "--band", float), db=args.db)
-    m = res["meta"]
-    print(f"vibrotrack synth {args.kind}: wrote {args.out} ({m['n_visible']} frames {m['video_size'][0]}x"
-          f"{m['video_size'][1]}, {m['n_acoustic']} maps {m['map_shape'][0]}x{m['map_shape'][1]}, "
-          f"{m['array']['n_mics']} mics; {sum(m['timing_s'].values()):.1f} s)")
-    return 0

@@ -39,7 +39,7 @@ import numpy as np
 import scipy.ndimage as ndi
 
 __all__ = ["Fan", "render_fan_scene", "render_multicopter_scene", "fan_scene_defaults", "write_scene",
-           "make_background"]
+           "write_fan_scene", "write_multicopter_scene", "make_background"]
 
 
 # --------------------------------------------------------------------------- geometry
@@ -676,7 +676,7 @@ def write_scene(out_npy, render, **kwargs):
 
     out_npy = os.fspath(out_npy)
     if not out_npy.lower().endswith(".npy"):
-        raise ValueError(f"--out must end in .npy; got {out_npy}")
+        raise ValueError(f"out_npy must end in .npy; got {out_npy}")
     import inspect
 
     defaults = {k: v.default for k, v in inspect.signature(render).parameters.items()}
@@ -699,3 +699,92 @@ def write_scene(out_npy, render, **kwargs):
     with open(stem + ".json", "w", encoding="utf-8") as fh:
         json.dump(params, fh, indent=2)
     return {"frames": out_npy, "truth": stem + ".csv", "params": stem + ".json", "n_frames": T, "size": [H, W]}
+
+
+def _sine(amplitude_px, period_s):
+    """A left-right sine path of ``amplitude_px`` pixels (``None`` for no motion)."""
+    if not amplitude_px:
+        return None
+    return {"kind": "sine", "amplitude": (float(amplitude_px), 0.0), "period_s": float(period_s)}
+
+
+def write_fan_scene(out_npy, *, size=(128, 128), fps=2000.0, duration=0.3, frames=None, seed=0, brightness=1.0,
+                    blur=0.0, scale=1.0, noise=None, rps=37.0, blades=3, radius=None, tilt=0.0, axis=90.0,
+                    distractors=(44.0, 26.0), background="black", background_motion=0.0, fan_motion=0.0,
+                    motion_period=1.5):
+    """Write the fan scene of the vibration paper §3 (:func:`fan_scene_defaults` laid out) to ``out_npy``.
+
+    Parameters
+    ----------
+    out_npy : path ending in ``.npy``
+        Frames ``(T, H, W)`` uint8; ``.csv`` truth and ``.json`` parameters beside it.
+    size : int or (H, W)
+    fps, duration, frames
+        Frame rate, seconds, or a number of frames (overrides ``duration``).
+    seed, brightness, blur, scale, noise
+        :func:`render_fan_scene`'s ``seed``, ``brightness``, ``blur_sigma``, ``scale``, ``noise``
+        (``None``: its default).
+    rps, blades, radius, tilt, axis
+        The target: revolutions per second, blades, radius in px (default 9 % of the frame, for
+        every fan), tilt to the image plane and orientation of the tilt axis in degrees.
+    distractors : sequence of float
+        Revolutions per second of the distractor fans left and right (at most 2; empty for none).
+    background : {"black", "texture", "wallpaper"}
+    background_motion, fan_motion : float
+        Left-right sine motions of the background / the target, px, of period ``motion_period`` s.
+
+    Returns
+    -------
+    dict
+        :func:`write_scene`'s answer.
+    """
+    if blades < 1:
+        raise ValueError(f"blades must be >= 1; got {blades}")
+    if not 0 <= tilt <= 90:
+        raise ValueError(f"tilt must be within 0..90 degrees; got {tilt}")
+    if fps <= 0:
+        raise ValueError(f"fps must be > 0; got {fps}")
+    if len(distractors) > 2:
+        raise ValueError(f"distractors takes at most 2 fans (left, right); got {len(distractors)}")
+    fans = fan_scene_defaults(size)
+    target = fans[0]
+    target.rps, target.blades, target.tilt_deg, target.axis_deg = rps, blades, tilt, axis
+    if radius is not None:
+        if radius <= 0:
+            raise ValueError(f"radius must be > 0 px; got {radius}")
+        for fan in fans:
+            fan.radius = radius
+    if fan_motion:
+        target.path = _sine(fan_motion, motion_period)
+    others = []
+    for r, fan in zip(distractors, fans[1:]):
+        fan.rps, fan.blades = r, blades
+        others.append(fan)
+    kw = dict(size=size, fps=fps, duration=duration, n_frames=frames, fans=[target, *others], background=background,
+              brightness=brightness, blur_sigma=blur, scale=scale, seed=seed)
+    if background_motion:
+        kw["background_motion"] = _sine(background_motion, motion_period)
+    if noise is not None:
+        kw["noise"] = noise
+    return write_scene(out_npy, render_fan_scene, **kw)
+
+
+def write_multicopter_scene(out_npy, *, size=(192, 192), fps=1000.0, duration=0.5, frames=None, seed=0,
+                            brightness=1.0, blur=0.0, scale=1.0, noise=None, background="trees-and-building",
+                            people=4, flap_hz=(84.0, 88.0, 92.0, 96.0), prop_radius=5.0):
+    """Write the flying quadcopter of the vibration paper §4 to ``out_npy`` (see :func:`write_fan_scene`).
+
+    ``background`` is ``"trees-and-building"``, ``"walking-persons"`` or ``"black"``; ``people``
+    walking people; ``flap_hz`` the 4 propellers' flapping frequencies (Hz); ``prop_radius`` px.
+    Returns :func:`write_scene`'s answer.
+    """
+    if len(flap_hz) != 4:
+        raise ValueError(f"flap_hz needs 4 frequencies (one per propeller); got {len(flap_hz)}")
+    if fps <= 0:
+        raise ValueError(f"fps must be > 0; got {fps}")
+    kw = dict(size=size, fps=fps, duration=duration, n_frames=frames, background=background, people=people,
+              flap_hz=tuple(flap_hz), prop_radius=prop_radius, brightness=brightness, blur_sigma=blur, scale=scale,
+              seed=seed)
+    if noise is not None:
+        kw["noise"] = noise
+    return write_scene(out_npy, render_multicopter_scene, **kw)

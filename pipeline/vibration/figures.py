@@ -1,7 +1,8 @@
 """Figures in the style of the vibration paper, from a :class:`~vibrotrack.pipeline.vibration.localizer.LocalizationResult`.
 
 * :func:`panel_grid` — one column per chosen frame, rows (a) input, (b) K, (c) G, (d) G/K, (e) V
-  (the vibration paper Figures 4, 6, 8, 10, 12, 15, 17, 19, 21);
+  (the vibration paper Figures 4, 6, 8, 10, 12, 15, 17, 19, 21); very wide or very tall frames are
+  laid out to fill the page instead (:func:`panel_layout`);
 * :func:`timeseries` — x, y of the centroid and the pixel count against time (Figures 16, 18, 20a);
 * :func:`trajectory` — the xy trajectory over the first frame (Figures 20b, 22b);
 * :class:`OverlayVideo` — the input with the box and centroid of the detections, via
@@ -16,7 +17,8 @@ import os
 
 import numpy as np
 
-__all__ = ["panel_grid", "timeseries", "trajectory", "OverlayVideo", "write_figures"]
+__all__ = ["panel_layout", "panel_grid", "timeseries", "trajectory", "trajectory_figsize", "OverlayVideo",
+           "write_figures"]
 
 
 def _plt():
@@ -28,38 +30,125 @@ def _plt():
     return plt
 
 
-def panel_grid(maps, path, fps=None, theta2=None, title=None):
-    """Rows input / K / G / G/K / V at the frames in ``maps`` (``{frame: {"I","K","G","ratio","V"}}``).
+#: The maps of :func:`panel_grid`: label, map key, colour map.
+_PANELS = (("(a) input", "I", "gray"), ("(b) K", "K", "jet"), ("(c) G", "G", "jet"), ("(d) G/K", "ratio", "jet"),
+           ("(e) V", "V", "gray"))
+#: Frames whose width / height lies within these bounds keep the paper's grid.
+_SQUARE_ISH = (1 / 3, 3.0)
+#: The largest figure, inches (width, height); the panels are scaled to fit it.
+_PAGE = (11.0, 13.0)
+#: The longest side of one panel, inches.
+_PANEL_MAX = 6.0
 
-    K and G share one colour scale across the columns (as the paper's rows do); G/K is shown on
-    0..1.2 (the paper's ratios stay near 0.7–1.1).
+
+def panel_layout(frame_shape, n_frames):
+    """Where :func:`panel_grid` puts its panels, from the frames' aspect ratio.
+
+    Each map (input, K, G, G/K, V) gets a block of ``r x c`` panels holding its ``n_frames``
+    frames in row-major order. Square-ish frames keep the paper's grid: the blocks are rows of
+    ``c = n_frames`` panels, stacked. Wide frames stack the blocks too, tall frames put them side
+    by side, and ``c`` is chosen to bring the figure closest to a square page (a 640 x 40 strip
+    gets one column of 25 panels, a 40 x 640 one a row of 25).
+
+    Parameters
+    ----------
+    frame_shape : (H, W)
+    n_frames : int
+
+    Returns
+    -------
+    dict
+        ``orientation`` (``"rows"``: blocks stacked, ``"columns"``: side by side), ``square_ish``
+        (the paper's grid), ``block`` (``(r, c)``), ``rows``, ``cols`` (the panel grid),
+        ``aspect`` (W / H) and ``figsize`` (inches).
+    """
+    H, W = (int(v) for v in frame_shape[:2])
+    aspect = W / H
+    m = len(_PANELS)
+    square_ish = _SQUARE_ISH[0] <= aspect <= _SQUARE_ISH[1]
+    stacked = aspect >= 1
+
+    def grid(c):
+        r = -(-n_frames // c)
+        return (m * r, c) if stacked else (r, m * c)
+
+    if square_ish:
+        c = n_frames
+    else:  # log of the grid's width / height: 0 is a square page
+        c = min(range(1, n_frames + 1), key=lambda c: abs(np.log(grid(c)[1] * aspect / grid(c)[0])))
+    rows, cols = grid(c)
+    r = -(-n_frames // c)
+    # inches per panel height: fit the page, no panel side over _PANEL_MAX
+    unit = min(_PAGE[0] / (cols * aspect), _PAGE[1] / rows, _PANEL_MAX / max(aspect, 1.0), 2.1 if square_ish else 9)
+    if square_ish:
+        figsize = (cols * aspect * unit + 1.2, rows * unit)
+    elif stacked:  # labels left of the blocks, colour bars right
+        figsize = (cols * (aspect * unit + 0.1) + 1.6, rows * (unit + 0.08) + 0.5 * m + 0.4)
+    else:  # time labels under the panels, colour bars under the blocks
+        figsize = (cols * (aspect * unit + 0.08) + 0.4, rows * (unit + 0.6) + 1.2)
+    return {"orientation": "rows" if stacked else "columns", "square_ish": square_ish, "block": (r, c),
+            "rows": rows, "cols": cols, "aspect": aspect, "figsize": figsize}
+
+
+def _cell(layout, j, i):
+    """Panel grid position ``(row, col)`` of frame ``j`` in map ``i``'s block."""
+    r, c = layout["block"]
+    br, bc = divmod(j, c)
+    if layout["orientation"] == "rows":
+        return i * r + br, bc
+    return br, i * c + bc
+
+
+def panel_grid(maps, path, fps=None, theta2=None, title=None):
+    """Input / K / G / G/K / V at the frames in ``maps`` (``{frame: {"I","K","G","ratio","V"}}``).
+
+    K and G share one colour scale across the frames (as the paper's rows do); G/K is shown on
+    0..1.2 (the paper's ratios stay near 0.7–1.1). The panels are laid out by
+    :func:`panel_layout` from the frames' aspect ratio; each map has one colour bar.
     """
     plt = _plt()
     frames = sorted(maps)
     if not frames:
         raise ValueError("panel_grid needs at least one frame's maps")
-    n = len(frames)
-    fig, axes = plt.subplots(5, n, figsize=(2.1 * n + 1.2, 10.5), squeeze=False, layout="constrained")
+    lay = panel_layout(np.shape(maps[frames[0]]["I"])[:2], len(frames))
+    fig, axes = plt.subplots(lay["rows"], lay["cols"], figsize=lay["figsize"], squeeze=False, layout="constrained")
     kmax = max(float(np.max(maps[f]["K"])) for f in frames) or 1.0
     gmax = max(float(np.max(maps[f]["G"])) for f in frames) or 1.0
     vmax = max(kmax, gmax)
     imax = max(float(np.max(maps[f]["I"])) for f in frames)
-    rows = [("(a) input", "I", "gray", (0, 255 if imax <= 255 else imax)), ("(b) K", "K", "jet", (0, vmax)), ("(c) G", "G", "jet", (0, vmax)),
-            ("(d) G/K", "ratio", "jet", (0, 1.2)), ("(e) V", "V", "gray", (0, 1))]
-    ims = {}
-    for j, f in enumerate(frames):
-        for i, (label, key, cmap, lim) in enumerate(rows):
-            ax = axes[i, j]
-            img = np.asarray(maps[f][key], dtype=np.float32)
-            ims[i] = ax.imshow(img, cmap=cmap, interpolation="nearest", vmin=lim[0], vmax=lim[1])
+    limits = {"I": (0, 255 if imax <= 255 else imax), "K": (0, vmax), "G": (0, vmax), "ratio": (0, 1.2), "V": (0, 1)}
+    for ax in axes.flat:
+        ax.set_axis_off()
+    for i, (label, key, cmap) in enumerate(_PANELS):
+        block = []
+        for j, f in enumerate(frames):
+            ax = axes[_cell(lay, j, i)]
+            ax.set_axis_on()
             ax.set_xticks([])
             ax.set_yticks([])
-            if j == 0:
-                ax.set_ylabel(label)
-            if i == 0:
-                ax.set_title(f"t = {f / fps:.3f} s" if fps else f"frame {f}", fontsize=9)
-    for i in range(5):  # one colour bar per row keeps the columns aligned
-        fig.colorbar(ims[i], ax=axes[i, :].tolist(), shrink=0.9, pad=0.01)
+            block.append(ax)
+            lo, hi = limits[key]
+            im = ax.imshow(np.asarray(maps[f][key], dtype=np.float32), cmap=cmap, interpolation="nearest",
+                           vmin=lo, vmax=hi)
+            when = f"t = {f / fps:.3f} s" if fps else f"frame {f}"
+            if lay["square_ish"]:
+                if j == 0:
+                    ax.set_ylabel(label)
+                if i == 0:
+                    ax.set_title(when, fontsize=9)
+            elif lay["orientation"] == "rows":
+                ax.set_ylabel(when, fontsize=7, rotation=0, ha="right", va="center")
+                if j == 0:
+                    ax.set_title(label, fontsize=9, loc="left")
+            else:
+                ax.set_xlabel(when, fontsize=7, rotation=90)
+                if j == 0:
+                    ax.set_title(label, fontsize=9, loc="left")
+        # one colour bar per map keeps the frames comparable
+        if lay["orientation"] == "rows":
+            fig.colorbar(im, ax=block, shrink=0.9, pad=0.01, **({} if lay["square_ish"] else {"aspect": 8}))
+        else:
+            fig.colorbar(im, ax=block, location="bottom", shrink=0.9, pad=0.01)
     if title:
         fig.suptitle(title)
     fig.savefig(path, dpi=110)
@@ -91,11 +180,20 @@ def timeseries(table, path, truth=None, title=None):
     return path
 
 
+def trajectory_figsize(frame_shape, side=6.0):
+    """Figure size (inches) of :func:`trajectory`: the frame's longer side ``side`` inches, plus
+    room for the axis labels and the title (a 640 x 40 frame gives a wide strip, never a page of
+    white)."""
+    H, W = (int(v) for v in frame_shape[:2])
+    scale = side / max(H, W)
+    return (max(W * scale, 0.3) + 1.2, max(H * scale, 0.3) + 1.1)
+
+
 def trajectory(table, first_frame, path, truth=None, title=None):
     """The xy trajectory of the centroid over the first input frame."""
     plt = _plt()
     H, W = first_frame.shape[:2]
-    fig, ax = plt.subplots(figsize=(6, 6 * H / W + 0.3))
+    fig, ax = plt.subplots(figsize=trajectory_figsize((H, W)))
     ax.imshow(first_frame, cmap="gray", interpolation="nearest")
     ok = np.isfinite(table["cx"])
     ax.plot(table["cx"][ok], table["cy"][ok], "-", lw=1.0, color="tab:cyan", label="detected")

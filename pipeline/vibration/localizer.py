@@ -20,7 +20,7 @@ import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
 
-__all__ = ["VibrationLocalizer", "LocalizationResult", "SourceBroke", "TABLE_COLUMNS", "design_bandpass"]
+__all__ = ["VibrationLocalizer", "LocalizationResult", "SourceBroke", "TABLE_COLUMNS", "design_bandpass", "chunk_table"]
 
 #: Columns of the per-frame table, in ``track.csv`` order.
 TABLE_COLUMNS = ("frame", "time_s", "valid", "count", "cx", "cy", "x0", "y0", "x1", "y1")
@@ -120,7 +120,20 @@ class LocalizationResult:
 
 
 def chunk_table(res, times):
-    """Per-frame table of one :class:`FeatureResult` chunk (NaN/-1 where nothing was detected)."""
+    """Per-frame table of one :class:`~vibrotrack.kernels.FeatureResult` chunk.
+
+    Parameters
+    ----------
+    res : FeatureResult
+        Fields ``(T,)``: ``frame``, ``valid``, ``count``, ``cx``, ``cy``, ``x0``, ``y0``, ``x1``, ``y1``.
+    times : array_like (T,)
+        Frame times in seconds.
+
+    Returns
+    -------
+    dict of ndarray (T,)
+        Keys :data:`TABLE_COLUMNS`; ``cx``/``cy`` NaN and the box -1 where nothing was detected.
+    """
     det = res.valid & (res.count > 0)
     cx = np.where(det, res.cx, np.nan)
     cy = np.where(det, res.cy, np.nan)
@@ -341,7 +354,7 @@ class VibrationLocalizer:
         if parts:
             table = {k: np.concatenate([p[k] for p in parts]) for k in TABLE_COLUMNS}
         else:
-            table = chunk_table_empty()
+            table = _empty_table()
         result = LocalizationResult(table, maps_out, first_frame, tuple(src.frame_shape), elapsed,
                                     time.perf_counter() - t_start, stopped_at, error)
         if stopped_at is not None:
@@ -352,7 +365,8 @@ class VibrationLocalizer:
         return result
 
 
-def chunk_table_empty():
+def _empty_table():
+    """A per-frame table of no frame."""
     return {"frame": np.zeros(0, np.int64), "time_s": np.zeros(0), "valid": np.zeros(0, bool),
             "count": np.zeros(0, np.int64), "cx": np.zeros(0), "cy": np.zeros(0),
             **{k: np.zeros(0, np.int32) for k in ("x0", "y0", "x1", "y1")}}

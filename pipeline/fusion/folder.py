@@ -1,0 +1,462 @@
+"""Fusion tracking of one sequence into an output folder: what ``vibrotrack track`` writes.
+
+>>> res = track_to_folder("visible.npy", "out", init=(6, 12, 10, 8), audio="acoustic.npy",
+...                       groundtruth="groundtruth.txt")                          # doctest: +SKIP
+>>> res.frames, res.report["metrics"]["rspev"]
+
+Writes into ``out``:
+
+* ``boxes.txt`` — the tracker's box per tracked frame, OTB style (``x,y,w,h``, one line per frame from
+  ``start``; the first line is the initial box);
+* ``frames.csv`` — per frame (``frame`` counts from the video's first frame): ``frame, time, x, y, w,
+  h, score`` (the tracker's box: for ``fusion`` the fused box, and the weighted score) and, for the
+  fusion tracker, per modality ``M``: ``M_x, M_y, M_w, M_h`` (its kept box), ``M_score`` (score at
+  that box), ``M_peak_x, M_peak_y, M_peak_score`` (the raw peak), ``M_std`` (spread of its whole
+  surface), ``M_gated`` (1 where the chaotic-movement gate fired) and ``M_weight`` (its fusion
+  weight);
+* ``metrics.json`` with ground truth: RSPEV, PV, RV, FMV, IoU means, OTB success AUC and precision at
+  20 px, for the tracker, each fused modality tracked alone, and every ``compare`` tracker;
+* ``boxes_NAME.txt`` for every ``compare`` tracker;
+* with ``figures``: ``error_per_frame.png``, ``fmv_per_frame.png``, ``success.png``,
+  ``precision.png`` (with ground truth) and ``weights.png`` (fusion);
+* with ``video``: ``overlay.mp4`` (fused box red, visible blue, acoustic yellow, truth green, the
+  acoustic map blended in).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.parameters import (Parameter, band_choice, box, flag, integer, names, number, text,
+                                            texts)
+
+__all__ = ["TRACK_PARAMETERS", "TrackResult", "track_to_folder", "write_frames_csv"]
+
+#: The keyword parameters of :func:`track_to_folder` that a command line or a manifest sets.
+TRACK_PARAMETERS = {p.name: p for p in [
+    Parameter("audio", text, None, "acoustic maps: .npy/.npz (T,h,w[,bands]), video/folder of maps, or an IIT "
+                                   "dataset folder (Data_%d.mat)"),
+    Parameter("vibration", texts, (), "a vibration map stream (G/K or V of `vibrotrack locate`) or any gray stream; "
+                                      "repeatable", repeated=True),
+    Parameter("vibration_f0", number, None, "compute a vibration map modality from the visible video itself "
+                                            "(high-frame-rate video): centre of the pass band, Hz"),
+    Parameter("vibration_hw", number, None, "half-width of that pass band, Hz"),
+    Parameter("vibration_map", text, "ratio", "which localiser map is the modality (default ratio = G/K)",
+              choices=("ratio", "G", "K", "V")),
+    Parameter("init", box, None, "initial box x,y,w,h (top-left corner, size) in frame START", required=True),
+    Parameter("groundtruth", text, None, "OTB groundtruth.txt (x,y,w,h per frame, commas or whitespace)"),
+    Parameter("tracker", text, "fusion", "fusion (default), vtm, vpf, mil, camshift, or an OpenCV contrib tracker "
+                                         "where installed (kcf, csrt, ...)"),
+    Parameter("compare", names, (), "comma-separated trackers to run on the same frames as well"),
+    Parameter("modalities", names, None,
+              "comma-separated modalities the fusion uses (default: all given: visible,acoustic,vibration)"),
+    Parameter("video", flag, False, "write overlay.mp4 with the boxes"),
+    Parameter("figures", flag, False, "write the figures (PNG)"),
+    Parameter("start", integer, 0, "first tracked frame (the template's frame; init and the ground truth's line "
+                                   "START refer to it); default 0"),
+    Parameter("frames", integer, None, "track only N frames"),
+    Parameter("fps", number, None, "visible frame rate (overrides the container's)"),
+    Parameter("audio_fps", number, None, "acoustic frame rate (e.g. 12)"),
+    Parameter("vibration_fps", number, None, "frame rate of the vibration streams"),
+    Parameter("audio_key", text, None, ".npz array name, or IIT variable Beam/MFCC"),
+    Parameter("audio_bands", band_choice, None, "'sum' or a band index for (T,h,w,bands) maps"),
+    Parameter("audio_flip", text, None,
+              "flip the maps (default: both for the IIT layout, whose maps are mirrored; else none)",
+              choices=("none", "lr", "ud", "both")),
+    Parameter("time_interp", text, "linear", "how maps are resampled onto video frame times (default linear)",
+              choices=("linear", "nearest", "previous")),
+    Parameter("stretch", flag, False, "accept maps whose aspect ratio differs from the video's"),
+    Parameter("gate", flag, True, "the chaotic-movement gate"),
+    Parameter("template_update", text, "fixed", "template policy (default fixed: the first frame's box, as in the "
+                                                "paper)", choices=("fixed", "always", "score")),
+    Parameter("update_threshold", number, 0.8, "score for template_update score"),
+    Parameter("update_rate", number, 1.0, "template blend rate in (0, 1]"),
+    Parameter("feedback", flag, False, "feed the fused estimate back to every modality's gate"),
+    Parameter("search_radius", integer, None,
+              "look for the peak only within this many px of the previous position (default: whole frame)"),
+    Parameter("scale", number, 1.0, "match on frames resized by this factor in (0, 1] (faster; positions in steps "
+                                    "of 1/scale px); default 1: full resolution"),
+    Parameter("audio_scale", number, None, "match the acoustic modality on maps resized by this factor (default: "
+                                           "scale); acoustic maps are coarse, so e.g. 0.25 loses little and saves "
+                                           "most of its cost"),
+    Parameter("particles", integer, 200, "vpf: number of particles"),
+    Parameter("seed", integer, 0, "vpf: random seed"),
+    Parameter("chunk", integer, 32, "frames matched per batch"),
+]}
+
+
+@dataclass
+class TrackResult:
+    """What :func:`track_to_folder` wrote.
+
+    Attributes
+    ----------
+    out : str
+        The output folder.
+    paths : dict name -> str
+        ``boxes``, ``frames``, where written ``metrics``, ``video``, ``figures`` (a list) and
+        ``boxes_NAME`` per compared tracker.
+    report : dict
+        ``tracker``, ``frames``, ``seconds``, ``frames_per_second``, ``modalities``, ``init``,
+        ``start`` and, with ground truth, ``metrics`` (the tracker's) and ``others`` (the
+        content of ``metrics.json``).
+    boxes : dict name -> ndarray (T, 4)
+        Boxes of the tracker, each fused modality alone (``"M alone"``) and each compared tracker.
+    """
+
+    out: str
+    paths: dict
+    report: dict
+    boxes: dict = field(repr=False, default_factory=dict)
+
+    @property
+    def frames(self):
+        """Frames tracked (from ``start``, the first one included)."""
+        return int(self.report["frames"])
+
+
+def write_frames_csv(path, steps, times, fused, start=0):
+    """Write ``frames.csv`` (see the module docstring) for a tracker's steps.
+
+    Parameters
+    ----------
+    path : str or path
+    steps : list of steps
+        One per tracked frame; ``FusionStep`` when ``fused`` (its modalities get columns).
+    times : ndarray (T,)
+        Frame times in seconds (NaN: unknown, written empty).
+    fused : bool
+    start : int
+        Frame number of ``steps[0]``.
+    """
+    cols = ["frame", "time", "x", "y", "w", "h", "score"]
+    modality_names = [m.name for m in steps[0].modalities] if fused else []
+    for m in modality_names:
+        cols += [f"{m}_{c}" for c in ("x", "y", "w", "h", "score", "peak_x", "peak_y", "peak_score", "std",
+                                       "gated", "weight")]
+    with open(path, "w", newline="") as f:
+        wr = csv.writer(f)
+        wr.writerow(cols)
+        for i, s in enumerate(steps):
+            t = times[i] if i < len(times) and np.isfinite(times[i]) else ""
+            row = [start + i, f"{t:.6f}" if t != "" else "", *(f"{v:.3f}" for v in s.box), f"{s.score:.6f}"]
+            if fused:
+                for m, w in zip(s.modalities, s.weights):
+                    row += [f"{m.x:g}", f"{m.y:g}", m.w, m.h, f"{m.score:.6f}", f"{m.peak_x:g}", f"{m.peak_y:g}",
+                            f"{m.peak_score:.6f}", f"{m.std:.6f}", int(m.gated), f"{w:.6f}"]
+            wr.writerow(row)
+
+
+def _tracker_names(tracker, compare):
+    """The primary tracker then the compared ones, lower case, each available here."""
+    from vibrotrack.pipeline.fusion.baselines import TRACKERS, available_trackers
+
+    chosen = [str(tracker).lower()] + [c.lower() for c in names(compare)]
+    for nm in chosen:
+        if nm not in TRACKERS or nm not in available_trackers():
+            raise InputError(f"unknown or unavailable tracker {nm!r}; "
+                             f"available here: {', '.join(available_trackers())}")
+    return chosen
+
+
+def _check_counts(frames, start, chunk):
+    if frames is not None and frames < 1:
+        raise InputError(f"frames must be >= 1; got {frames}")
+    if start < 0:
+        raise InputError(f"start must be >= 0; got {start}")
+    if chunk < 1:
+        raise InputError(f"chunk must be >= 1; got {chunk}")
+
+
+def _open_visible(visible, fps):
+    """The visible source (RGB) with a known length: a container that does not say how long it is
+    is decoded whole."""
+    from vibrotrack.pipeline.io.sources import open_source
+
+    src = open_source(visible, fps=fps, gray=False)
+    if src.n_frames is None:
+        frames = src.read()
+        fps = src.fps
+        src.close()
+        src = open_source(frames, fps=fps, gray=False)
+    return src
+
+
+def _aligned_streams(visible, src, n, arch, *, audio, audio_fps, audio_key, audio_bands, audio_flip, vibration,
+                     vibration_fps, vibration_f0, vibration_hw, vibration_map, time_interp, stretch):
+    """Map streams (name -> AlignedStream) on the visible video's frames ``0 .. n - 1``."""
+    from vibrotrack.pipeline.fusion.alignment import AlignedStream
+    from vibrotrack.pipeline.io.maps import load_maps
+
+    shape = tuple(src.frame_shape[:2])
+    aligned = {}
+    if audio:
+        bands = None if audio_bands is None else band_choice(audio_bands)
+        stream = load_maps(audio, fps=audio_fps, key=audio_key, bands=bands, flip=audio_flip)
+        aligned["acoustic"] = AlignedStream(stream, shape, n, src.fps, interp=time_interp, stretch=stretch,
+                                            name="acoustic")
+    for i, path in enumerate(texts(vibration)):
+        nm = "vibration" if i == 0 else f"vibration{i + 1}"
+        stream = load_maps(path, fps=vibration_fps)
+        aligned[nm] = AlignedStream(stream, shape, n, src.fps, interp=time_interp, stretch=stretch, name=nm)
+    if vibration_f0 is not None or vibration_hw is not None:
+        from vibrotrack import kernels
+        from vibrotrack.pipeline.fusion.alignment import vibration_maps
+        from vibrotrack.pipeline.io.sources import open_source
+        from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
+
+        if vibration_f0 is None or vibration_hw is None:
+            raise InputError("vibration_f0 and vibration_hw go together")
+        if not src.fps:
+            raise InputError("the vibration map needs the visible video's frame rate: give fps")
+        loc = VibrationLocalizer(src.fps, vibration_f0, vibration_hw)
+        kernels.init(arch)
+        with open_source(visible, fps=src.fps, gray=True) as gsrc:
+            stream = vibration_maps(gsrc, loc, which=vibration_map, n_frames=n)
+        nm = "vibration" if "vibration" not in aligned else "vibration_hfr"
+        aligned[nm] = AlignedStream(stream, shape, n, src.fps, interp=time_interp, name=nm)
+    return aligned
+
+
+def _fused_modalities(modalities, available):
+    if modalities is None:
+        return list(available)
+    fuse = names(modalities)
+    bad = [m for m in fuse if m not in available]
+    if bad or not fuse:
+        raise InputError(f"modalities {','.join(fuse) or modalities!r}: the modalities given are "
+                         f"{', '.join(available)}")
+    return fuse
+
+
+def _ground_truth(groundtruth, n, start):
+    """The ground-truth boxes of frames ``start .. n - 1`` (``None`` without a file)."""
+    from vibrotrack.pipeline.io.boxes import read_boxes
+
+    if not groundtruth:
+        return None
+    gt = read_boxes(groundtruth)
+    if gt.shape[0] < n:
+        raise InputError(f"{groundtruth}: {gt.shape[0]} boxes for {n} frames; the ground truth must "
+                         "have one box per frame (or track fewer frames)")
+    return gt[start:n]
+
+
+def _tracker_factories(chosen, init_box, fuse, matching, audio_scale, has_audio, vpf):
+    """name -> (factory(first_frames) -> tracker, the modalities it uses)."""
+    from vibrotrack.pipeline.fusion.baselines import make_tracker
+
+    out = {}
+    for nm in chosen:
+        if nm in ("fusion", "vtm"):
+            opts = dict(matching)
+            if nm == "fusion":
+                if audio_scale is not None and has_audio:
+                    opts["modality_options"] = {"acoustic": {"scale": audio_scale}}
+            else:
+                opts.pop("feedback")
+        elif nm == "vpf":
+            opts = dict(vpf)
+        else:
+            opts = {}
+        uses = fuse if nm == "fusion" else ["visible"]
+        out[nm] = (lambda f, nm=nm, opts=opts: make_tracker(nm, f, init_box, **opts), uses)
+    return out
+
+
+def _overlay(path, fps, shape, primary, gt, start):
+    """The overlay video writer and the ``on_frame`` callback that draws every tracker's box."""
+    from vibrotrack.pipeline.fusion.figures import OverlayWriter
+    from vibrotrack.pipeline.fusion.trackers import FusionStep
+
+    writer = OverlayWriter(path, fps, shape)
+
+    def on_frame(i, frames, steps):
+        s = steps[primary]
+        drawn = {}
+        if gt is not None:
+            drawn["groundtruth"] = gt[i - start]
+        if isinstance(s, FusionStep):
+            for m in s.modalities:
+                drawn[m.name] = m.box
+        for nm, other in steps.items():
+            if nm != primary:
+                drawn[nm] = other.box
+        drawn["fused" if isinstance(s, FusionStep) else primary] = s.box
+        writer.write(frames["visible"], drawn, heat=frames.get("acoustic"), label=f"{primary} frame {i}")
+
+    return writer, on_frame
+
+
+def _all_boxes(chosen, steps, fused):
+    """Boxes per tracker, and per fused modality alone when more than one is fused."""
+    primary, main = chosen[0], steps[chosen[0]]
+    out = {primary: np.stack([s.box for s in main])}
+    if fused and len(main[0].modalities) > 1:
+        for j, m in enumerate(main[0].modalities):
+            out[f"{m.name} alone"] = np.stack([s.modalities[j].box for s in main])
+    for nm in chosen[1:]:
+        out[nm] = np.stack([s.box for s in steps[nm]])
+    return out
+
+
+def _write_figures(out, main, fused, metrics):
+    from vibrotrack.pipeline.fusion import figures as ft
+
+    written = []
+    if fused:
+        written.append(ft.plot_weights(np.stack([s.weights for s in main]), [m.name for m in main[0].modalities],
+                                       out / "weights.png"))
+    if metrics:
+        written.append(ft.plot_error_per_frame({nm: m.rspev for nm, m in metrics.items()}, out / "error_per_frame.png"))
+        written.append(ft.plot_fmv_per_frame({nm: m.fmv for nm, m in metrics.items()}, out / "fmv_per_frame.png"))
+        written.append(ft.plot_success(metrics, out / "success.png"))
+        written.append(ft.plot_precision(metrics, out / "precision.png"))
+    return [str(p) for p in written]
+
+
+def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f0=None, vibration_hw=None,
+                    vibration_map="ratio", groundtruth=None, tracker="fusion", compare=(), modalities=None,
+                    video=False, figures=False, start=0, frames=None, fps=None, audio_fps=None, vibration_fps=None,
+                    audio_key=None, audio_bands=None, audio_flip=None, time_interp="linear", stretch=False, gate=True,
+                    template_update="fixed", update_threshold=0.8, update_rate=1.0, feedback=False,
+                    search_radius=None, scale=1.0, audio_scale=None, particles=200, seed=0, chunk=32, arch=None):
+    """Track a target from ``init`` through ``visible`` (and map streams) and write ``out`` (module docstring).
+
+    Parameters
+    ----------
+    visible : str, path, ndarray (T, H, W, 3) or Source
+        The visible video.
+    out : str or path
+        Output folder, created if missing.
+    init : (x, y, w, h) or str
+        Initial box in frame ``start`` (top-left corner and size; ``"x,y,w,h"`` works too).
+    audio, audio_fps, audio_key, audio_bands, audio_flip
+        Acoustic maps (:func:`~vibrotrack.pipeline.io.maps.load_maps`) and how to read them.
+    vibration : list of str
+        Vibration map streams (or any gray streams), one modality each, at ``vibration_fps``.
+    vibration_f0, vibration_hw, vibration_map
+        A vibration modality computed from the visible video itself (band centre and half-width, Hz;
+        which localiser map).
+    groundtruth : str, optional
+        OTB box file, one box per frame: enables ``metrics.json`` and the metric figures.
+    tracker : str
+        ``fusion``, ``vtm``, ``vpf``, ``mil``, ``camshift`` or an available OpenCV contrib tracker.
+    compare : list of str or str
+        Trackers run on the same frames as well.
+    modalities : list of str or str, optional
+        What the fusion uses (default every stream given, and visible).
+    video, figures : bool
+        Write ``overlay.mp4`` / the figures.
+    start, frames : int
+        Track from frame ``start``, at most ``frames`` frames.
+    fps : float, optional
+        Visible frame rate (overrides the container's).
+    time_interp, stretch
+        How map streams are resampled onto the video's frames
+        (:class:`~vibrotrack.pipeline.fusion.alignment.AlignedStream`).
+    gate, template_update, update_threshold, update_rate, feedback, search_radius, scale
+        Template-matching options of ``fusion`` and ``vtm``
+        (:class:`~vibrotrack.pipeline.fusion.trackers.FusionTracker`).
+    audio_scale : float, optional
+        ``scale`` of the acoustic modality (default ``scale``).
+    particles, seed : int
+        ``vpf`` options.
+    chunk : int
+        Frames matched per batch.
+    arch : str, optional
+        Taichi backend for ``fusion`` / ``vtm`` and the vibration map.
+
+    Returns
+    -------
+    TrackResult
+
+    Raises
+    ------
+    InputError
+        Bad input or parameters, before the output folder is written.
+    """
+    from vibrotrack import kernels
+    from vibrotrack.pipeline.fusion.metrics import box_metrics
+    from vibrotrack.pipeline.fusion.run import track_streams
+    from vibrotrack.pipeline.fusion.trackers import FusionStep, check_box
+    from vibrotrack.pipeline.io.boxes import write_boxes
+
+    init_box = box(init)
+    chosen = _tracker_names(tracker, compare)
+    _check_counts(frames, start, chunk)
+    if any(nm in ("fusion", "vtm") for nm in chosen):
+        kernels.init(arch)
+    out = Path(out)
+    primary = chosen[0]
+
+    src = _open_visible(visible, fps)
+    try:
+        n = int(src.n_frames)
+        start = int(start)
+        if start >= n:
+            raise InputError(f"start {start} is past the last frame of {visible} ({n} frames)")
+        if frames is not None:
+            n = min(n, start + frames)
+        H, W = src.frame_shape[:2]
+        init_box = list(check_box(init_box, (H, W), name="init box"))
+        aligned = _aligned_streams(
+            visible, src, n, arch, audio=audio, audio_fps=audio_fps, audio_key=audio_key, audio_bands=audio_bands,
+            audio_flip=audio_flip, vibration=vibration, vibration_fps=vibration_fps, vibration_f0=vibration_f0,
+            vibration_hw=vibration_hw, vibration_map=vibration_map, time_interp=time_interp, stretch=stretch)
+        fuse = _fused_modalities(modalities, ["visible", *aligned])
+        gt = _ground_truth(groundtruth, n, start)
+        matching = dict(gate=gate, update=template_update, update_threshold=update_threshold,
+                        update_rate=update_rate, search_radius=search_radius, scale=scale, feedback=feedback)
+        trackers = _tracker_factories(chosen, init_box, fuse, matching, audio_scale, bool(audio),
+                                      dict(n_particles=particles, seed=seed))
+
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {}
+        writer = on_frame = None
+        if video:
+            writer, on_frame = _overlay(out / "overlay.mp4", src.fps, (H, W), primary, gt, start)
+        t0 = time.perf_counter()
+        try:
+            steps, times = track_streams(src, aligned, init_box, trackers, n, chunk=chunk, on_frame=on_frame,
+                                         start=start)
+        finally:
+            if writer is not None:
+                writer.close()
+        elapsed = time.perf_counter() - t0
+        if writer is not None:
+            paths["video"] = str(out / "overlay.mp4")
+    finally:
+        src.close()
+
+    main = steps[primary]
+    fused = isinstance(main[0], FusionStep)
+    boxes = _all_boxes(chosen, steps, fused)
+    paths["boxes"] = str(out / "boxes.txt")
+    write_boxes(paths["boxes"], boxes[primary])
+    paths["frames"] = str(out / "frames.csv")
+    write_frames_csv(paths["frames"], main, times, fused, start)
+    for nm in chosen[1:]:
+        paths[f"boxes_{nm}"] = str(out / f"boxes_{nm}.txt")
+        write_boxes(paths[f"boxes_{nm}"], boxes[nm])
+
+    report = {"tracker": primary, "frames": len(main), "seconds": elapsed,
+              "frames_per_second": len(main) / elapsed if elapsed > 0 else None,
+              "modalities": fuse if primary == "fusion" else ["visible"], "init": init_box, "start": start}
+    metrics = {}
+    if gt is not None:
+        metrics = {nm: box_metrics(b, gt) for nm, b in boxes.items()}
+        report["metrics"] = metrics[primary].summary()
+        report["others"] = {nm: m.summary() for nm, m in metrics.items() if nm != primary}
+        paths["metrics"] = str(out / "metrics.json")
+        Path(paths["metrics"]).write_text(json.dumps(report, indent=2))
+    if figures:
+        paths["figures"] = _write_figures(out, main, fused, metrics)
+    return TrackResult(str(out), paths, report, boxes)

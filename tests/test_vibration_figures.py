@@ -1,0 +1,58 @@
+"""Figures of the localiser: the map panels follow the frames' aspect ratio and fill the page."""
+
+import numpy as np
+import pytest
+
+from vibrotrack.pipeline.vibration.figures import panel_grid, panel_layout, trajectory, trajectory_figsize
+
+
+def _maps(H, W, n=5, seed=0):
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[:H, :W]
+    out = {}
+    for k in range(n):
+        blob = np.exp(-((xx - W * (0.2 + 0.15 * k)) ** 2 + (yy - H * (0.2 + 0.15 * k)) ** 2) / (2 * (min(H, W) / 6) ** 2))
+        out[100 + 50 * k] = {"I": 60 + 120 * rng.random((H, W)), "K": 80 * blob, "G": 60 * blob, "ratio": 0.9 * blob,
+                             "V": (blob > 0.5).astype(np.float32)}
+    return out
+
+
+@pytest.mark.parametrize("shape, orientation, grid", [
+    ((96, 128), "rows", (5, 5)),      # square-ish: the paper's grid, one row per map, one column per frame
+    ((40, 640), "rows", (25, 1)),     # wide strips: one above the other
+    ((640, 40), "columns", (1, 25)),  # tall strips: side by side
+])
+def test_panel_layout_follows_the_aspect_ratio(shape, orientation, grid):
+    lay = panel_layout(shape, 5)
+    assert lay["orientation"] == orientation and (lay["rows"], lay["cols"]) == grid
+    assert lay["square_ish"] == (shape == (96, 128))
+    w, h = lay["figsize"]
+    assert 0.4 < w / h < 2.5  # a page, not a strip
+    assert w <= 13 and h <= 16
+
+
+def test_wide_and_tall_maps_fill_the_figure(tmp_path):
+    import matplotlib.pyplot as plt
+
+    for H, W in [(40, 640), (640, 40)]:
+        path = panel_grid(_maps(H, W), tmp_path / f"maps_{W}x{H}.png", fps=2000.0)
+        img = plt.imread(path)
+        rows, cols = img.shape[:2]
+        assert (rows > cols) == (W > H)  # wide frames stack, tall frames line up
+        ink = (img[..., :3].min(axis=2) < 0.9).mean()  # not-white pixels: the panels, not the margins
+        assert ink > 0.4, (W, H, ink)
+
+
+def test_trajectory_figure_keeps_the_frame_aspect(tmp_path):
+    import matplotlib.pyplot as plt
+
+    for H, W in [(40, 640), (640, 40), (96, 96)]:
+        w, h = trajectory_figsize((H, W))
+        assert max(w, h) <= 8
+        frame = np.zeros((H, W), np.uint8)
+        tab = {"cx": np.linspace(5, W - 5, 20), "cy": np.linspace(5, H - 5, 20)}
+        img = plt.imread(trajectory(tab, frame, tmp_path / f"t_{W}x{H}.png"))
+        if W == H:
+            assert abs(w - h) < 0.2
+        else:
+            assert (w > h) == (W > H) and (img.shape[1] > img.shape[0]) == (W > H)
