@@ -192,7 +192,6 @@ class CineHeader:
             "exposure (us)": None if s.get("ShutterNs") is None else s["ShutterNs"] / 1000.0,
             "black level": s.get("BlackLevel"), "white level": s.get("WhiteLevel"),
             "real bit depth": self.real_bpp, "storage": _storage_name(self),
-            "colour": self.pattern and f"raw Bayer {self.pattern}" or ("RGB" if self.rgb else "mono"),
         }
         return {k: v for k, v in meta.items() if v is not None}
 
