@@ -171,9 +171,9 @@ def suite_table(run_doc, suite):
         if is_reference(r["impl"]):
             ratio = "(reference)"
         else:
-            refs = _references_for(r, rows, dkeys)
+            refs = sorted(_references_for(r, rows, dkeys), key=lambda q: -(q["throughput"] or 0))
             parts = [f"{_ratio(r['throughput'] / q['throughput'])} {q['impl']}" for q in refs
-                     if r["throughput"] and q["throughput"]]
+                     if r["throughput"] and q["throughput"]]  # the fastest reference first
             ratio = "; ".join(parts) or "–"
         out.append([r["kernel"], r["size"], _params_text(r["params"], skip=const[r["kernel"]]), r["arch"],
                     impl_label(r),
@@ -345,7 +345,8 @@ def _footnotes(run_doc):
     notes = ["Times are per call (median of >= 5 timed runs after warm-up, synchronised inside the timed "
              "region); throughput = items per call / median; compile s = first call minus median, excluded "
              "from the timed runs. References run on the host CPU inside each backend's process; each "
-             "backend's ratio is against the reference timed beside it."]
+             "backend's ratio is against the references timed beside it, the fastest first (the ratio to "
+             "quote: a streaming twin and the fastest plain NumPy/SciPy/OpenCV formulation are both timed)."]
     stand_ins = sorted({r["kernel"] for r in rows if is_stand_in(r)})
     if stand_ins:
         notes.append("† the public name still pointed at its NumPy/SciPy twin when this ran (the Taichi kernel "
@@ -390,7 +391,7 @@ def _fingerprint_table(host):
     rows = [["CPU", f"{host.get('cpu_model')} ({host.get('vendor')}, family {host.get('cpu_family')}, model "
                     f"{host.get('model')}, stepping {host.get('stepping')})"],
             ["logical cores", host.get("cores")],
-            ["vector ISA (from /proc/cpuinfo)", " ".join(host.get("isa") or ()) or "none of " + "/".join(("avx", "avx2"))],
+            ["vector ISA (from /proc/cpuinfo)", " ".join(host.get("isa") or ()) or "none of those looked for"],
             ["caches (cpu0)", caches],
             ["memory copy bandwidth, one thread", f"{bw:g} GB/s" if bw else "not measured"],
             ["Taichi / LLVM", f"{host.get('taichi')} / {host.get('llvm')}"],

@@ -1,9 +1,17 @@
-"""Frames/s of the whole vibration feature (docs/method.md §1) against its SciPy twin, the vibration paper's Table 1.
+"""Frames/s of the whole vibration feature (docs/method.md §1) against SciPy, the vibration paper's Table 1.
 
 Parameters as in the paper's fan experiment: uint8 frames, fs 2000, f0 110, half-width 10, Butterworth
 band-pass with 2 sections, n0 18, nf 72. Each call feeds one chunk to a ``VibrationFeature`` that has
 already seen the stream's first chunk (steady streaming, compilation excluded and reported apart).
-The twin is timed in the same process on the same frames (fewer frames at big sizes: it is slow).
+Two references are timed in the same process on the same frames (fewer frames at big sizes: they are
+slow):
+
+* ``scipy``: the streaming twin ``vibrotrack.kernels.reference.VibrationFeature`` (float64 filter and
+  means, what the tests compare the kernel with);
+* ``scipy-f32``: :class:`WholeArrayFeature`, the fastest plain formulation of the same work: whole
+  chunks in float32 through ``scipy.signal.sosfilt`` along axis 0 and ``scipy.ndimage``
+  ``maximum/minimum_filter1d`` / ``uniform_filter1d`` over trailing windows, the per-frame count,
+  centroid and box in NumPy.
 
 Run with ``vibrotrack bench vibration`` (``--quick``, ``--arch``, ``--sizes``).
 """
@@ -11,9 +19,10 @@ Run with ``vibrotrack bench vibration`` (``--quick``, ``--arch``, ``--sizes``).
 import time
 
 import numpy as np
+import scipy.ndimage as ndi
 import scipy.signal as signal
 
-from vibrotrack.bench.records import record, time_call
+from vibrotrack.bench.records import record, references_wanted, time_call
 
 FS, F0, HW, N0, NF = 2000.0, 110.0, 10.0, 18, 72
 SIZES = (64, 128, 256, 512, 1024, 2048)
@@ -38,7 +47,66 @@ def _chunk_frames(n, quick):
     return 256 if n <= 1024 else 64
 
 
-def _bench_one(n, quick, with_ref=True):
+def _trailing(filter1d, x, history, n):
+    """``filter1d`` (a ``scipy.ndimage`` 1-D filter) over the trailing ``n`` frames of each frame of ``x``.
+
+    ``history`` holds the ``n - 1`` frames before ``x`` (None: the first frame repeated). Returns the
+    result, shape of ``x``, and the history for the next chunk. ``origin=(n - 1) // 2`` shifts the
+    centred window of ``ndimage`` so that it ends on the frame itself.
+    """
+    if history is None:
+        history = np.repeat(x[:1], n - 1, axis=0)
+    xx = np.concatenate([history, x])
+    out = filter1d(xx, n, axis=0, origin=(n - 1) // 2)[n - 1:]
+    return out, xx[len(xx) - (n - 1):]
+
+
+class WholeArrayFeature:
+    """The vibration feature in plain whole-array SciPy, float32: the fair peer of the kernel.
+
+    The same work per chunk as ``VibrationFeature.process`` (band-pass, ranges over ``n0`` frames,
+    means over ``nf`` frames, threshold, per-frame count, centroid and box), with the filter state
+    and the windows' histories carried between chunks, and no warm-up bookkeeping.
+
+    Parameters
+    ----------
+    sos : array_like, shape (n_sections, 6)
+    n0, nf : int
+    theta1, theta2 : float
+    """
+
+    def __init__(self, sos, n0, nf, theta1, theta2):
+        self.sos = np.asarray(sos, np.float32)
+        self.n0, self.nf, self.theta1, self.theta2 = n0, nf, np.float32(theta1), np.float32(theta2)
+        self.zi = self.h_i = self.h_g = self.h_k = self.h_gk = None
+
+    def process(self, frames):
+        """Feed ``frames`` (T, H, W); returns ``(K, G, count, cx, cy, box)`` with ``box`` (T, 4)
+        = x0, y0, x1, y1 (-1 where nothing vibrates)."""
+        x = frames.astype(np.float32)
+        if self.zi is None:  # steady state of the first frame
+            self.zi = (signal.sosfilt_zi(self.sos).astype(np.float32)[:, :, None, None] * x[0])
+        g, self.zi = signal.sosfilt(self.sos, x, axis=0, zi=self.zi)
+        imax, _ = _trailing(ndi.maximum_filter1d, frames, self.h_i, self.n0)
+        imin, self.h_i = _trailing(ndi.minimum_filter1d, frames, self.h_i, self.n0)
+        gmax, _ = _trailing(ndi.maximum_filter1d, g, self.h_g, self.n0)
+        gmin, self.h_g = _trailing(ndi.minimum_filter1d, g, self.h_g, self.n0)
+        K, self.h_k = _trailing(ndi.uniform_filter1d, (imax - imin).astype(np.float32), self.h_k, self.nf)
+        G, self.h_gk = _trailing(ndi.uniform_filter1d, gmax - gmin, self.h_gk, self.nf)
+        V = (K > self.theta1) & (G > self.theta2 * K)  # K > theta1 >= 0, so G / K > theta2 without a division
+        count = V.sum(axis=(1, 2))
+        cols, rows = V.any(axis=1), V.any(axis=2)
+        W, H = cols.shape[1], rows.shape[1]
+        safe = np.maximum(count, 1)
+        cx = np.where(count > 0, V.sum(axis=1) @ np.arange(W) / safe, -1.0)
+        cy = np.where(count > 0, V.sum(axis=2) @ np.arange(H) / safe, -1.0)
+        box = np.stack([cols.argmax(1), rows.argmax(1), W - 1 - cols[:, ::-1].argmax(1),
+                        H - 1 - rows[:, ::-1].argmax(1)], axis=1)
+        box[count == 0] = -1
+        return K, G, count, cx, cy, box
+
+
+def _bench_one(n, quick):
     from vibrotrack import kernels
     from vibrotrack.kernels import reference as ref
 
@@ -57,14 +125,15 @@ def _bench_one(n, quick, with_ref=True):
                        min_time=0.5 if quick else 2.0)
     out.append(record("vibration", "VibrationFeature", "taichi", f"{n}x{n}", timing, T, "frames/s",
                       params=params, compile_s=max(first - timing["median_s"], 0.0), pixels=n * n))
-    if with_ref:
+    if references_wanted():
         Tr = int(max(4, min(T, (2**19 if quick else 2**21) // (n * n))))
-        twin = ref.VibrationFeature(sos, (n, n), N0, NF, 30, 0.5)
-        twin.process(frames[:Tr])
         rchunk = frames[T:T + Tr]
-        rt = time_call(lambda: twin.process(rchunk), repeats=5, warmup=0 if n >= 1024 else 1)
-        out.append(record("vibration", "VibrationFeature", "scipy", f"{n}x{n}", rt, Tr, "frames/s",
-                          params={**params, "chunk_frames": Tr}, pixels=n * n))
+        for impl, peer, source in (("scipy", ref.VibrationFeature(sos, (n, n), N0, NF, 30, 0.5), ref.VibrationFeature),
+                                   ("scipy-f32", WholeArrayFeature(sos, N0, NF, 30, 0.5), WholeArrayFeature)):
+            peer.process(frames[:Tr])
+            rt = time_call(lambda: peer.process(rchunk), repeats=5, warmup=0 if n >= 1024 else 1, sync=False)
+            out.append(record("vibration", "VibrationFeature", impl, f"{n}x{n}", rt, Tr, "frames/s",
+                              params={**params, "chunk_frames": Tr}, pixels=n * n, source=source))
     return out
 
 

@@ -5,9 +5,13 @@ lengths of the vibration feature at the vibration paper's fan parameters (fs 200
 frames for the extrema, averaging window nf = 72 frames for the mean). Extrema run on uint8 frames
 (the raw brightness), the mean on float32 frames (it averages float ranges in the feature).
 
-Reference ``scipy``: the twins in ``vibrotrack.kernels.reference`` (``scipy.ndimage``
-``maximum_filter1d`` / ``minimum_filter1d`` / ``uniform_filter1d`` along time, with the history
-prepended), timed in the same process on the same frames.
+References, timed in the same process on the same frames:
+
+* ``scipy``: the twins in ``vibrotrack.kernels.reference`` (``scipy.ndimage`` ``maximum_filter1d`` /
+  ``minimum_filter1d`` / ``uniform_filter1d`` along time, with the history prepended). For the
+  extrema this is already the plainest whole-array formulation (uint8 in, uint8 out);
+* ``scipy-f32`` (``move_mean``): ``uniform_filter1d`` called directly on the float32 frames with
+  the history prepended, without the twin's float64 cast: the fastest plain SciPy mean.
 
 Run with ``vibrotrack bench window`` (``--quick``, ``--arch``, ``--sizes``).
 """
@@ -15,6 +19,7 @@ Run with ``vibrotrack bench window`` (``--quick``, ``--arch``, ``--sizes``).
 from __future__ import annotations
 
 import numpy as np
+import scipy.ndimage as ndi
 
 from vibrotrack.bench.records import kernel_wanted, record, references_wanted, size_label, square_sizes, time_call
 
@@ -86,4 +91,14 @@ def run_suite(quick=False, sizes=None, repeats=5, kernels_wanted=None):
                                min_time=min_time, sync=False)
             results.append(record(SUITE, name, "scipy", label, timing, T, "frames/s", params,
                                   pixels=pixels, source=ref))
+            if name == "move_mean":
+                history = head[len(head) - (n - 1):]
+
+                def plain_mean():  # origin shifts ndimage's centred window to end on each frame
+                    x = np.concatenate([history, frames])
+                    return ndi.uniform_filter1d(x, n, axis=0, origin=(n - 1) // 2)[n - 1:]
+
+                timing = time_call(plain_mean, repeats=repeats, warmup=1, min_time=min_time, sync=False)
+                results.append(record(SUITE, name, "scipy-f32", label, timing, T, "frames/s", params,
+                                      pixels=pixels, source="scipy.ndimage.uniform_filter1d"))
     return results

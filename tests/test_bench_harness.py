@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 import jsonschema
+import numpy as np
 import pytest
 
 from vibrotrack.bench import host, plots, records, report, runner, schema
@@ -320,3 +321,31 @@ def test_correlation_figure(tmp_path):
                                      "ms_per_item": ms, "arch": "cpu"})
     path = correlation.plot_records(rows, tmp_path / "correlation.png", "title")
     assert Path(path).stat().st_size > 10_000
+
+
+def test_vibration_peer_computes_the_feature_of_the_twin():
+    """The whole-array float32 peer times the same work as the streaming twin: same K and G maps,
+    and the same detections once the twin's warm-up is over, across chunks."""
+    import scipy.signal as signal
+
+    from vibrotrack.bench import vibration
+    from vibrotrack.kernels import reference
+
+    sos = signal.butter(2, [vibration.F0 - vibration.HW, vibration.F0 + vibration.HW], btype="bandpass",
+                        fs=vibration.FS, output="sos")
+    frames = vibration._frames(32, 300)
+    twin = reference.VibrationFeature(sos, (32, 32), vibration.N0, vibration.NF, 30, 0.5)
+    peer = vibration.WholeArrayFeature(sos, vibration.N0, vibration.NF, 30, 0.5)
+    detected = 0
+    for a, b in ((0, 120), (120, 300)):
+        want = twin.process(frames[a:b], maps="all")
+        K, G, count, cx, cy, box = peer.process(frames[a:b])
+        np.testing.assert_allclose(K, np.stack([want.maps[i]["K"] for i in sorted(want.maps)]), atol=1e-4)
+        np.testing.assert_allclose(G, np.stack([want.maps[i]["G"] for i in sorted(want.maps)]), rtol=1e-3, atol=1e-3)
+        v = want.valid
+        np.testing.assert_array_equal(count[v], want.count[v])
+        np.testing.assert_allclose(cx[v], want.cx[v])
+        np.testing.assert_allclose(cy[v], want.cy[v])
+        np.testing.assert_array_equal(box[v], np.stack([want.x0, want.y0, want.x1, want.y1], axis=1)[v])
+        detected += int(want.count[v].sum())
+    assert detected > 0
