@@ -1,8 +1,8 @@
 """README.md and docs/: their examples run, their links resolve, nothing points outside the repository.
 
-* Every ```python block of README.md runs (in a folder holding a small synthetic ``seq/`` sequence,
-  as ``vibrotrack synth av-drone --quick --out seq`` would write it), unless the line before its
-  fence is ``<!-- docs-test: skip (reason) -->``. A ```python block of a docs/ page runs when the
+* Every ```python block of README.md runs, in a folder holding the small synthetic inputs it reads
+  (``seq/`` as ``vibrotrack synth av-drone --quick --out seq`` lays it out, and ``fan.npy``), unless
+  the line before its fence is ``<!-- docs-test: skip (reason) -->``. A ```python block of a docs/ page runs when the
   line before its fence is ``<!-- docs-test: run -->``.
 * Every ``vibrotrack ...`` line of a ```bash block (README.md and docs/) parses with the command
   line's own parser, so a renamed command or option cannot stay in the docs.
@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import contextlib
 import io
+import json
 import re
 import shlex
 import subprocess
@@ -82,11 +83,13 @@ def _command_lines():
 
 @pytest.fixture(scope="module")
 def sequence_dir(tmp_path_factory):
-    """A folder with ``seq/`` as ``vibrotrack synth av-drone --quick`` lays it out, small and synthetic.
+    """A folder with the small synthetic inputs README's examples read.
 
-    A textured 24 x 16 px target moves across 12 RGB frames of 160 x 120 at 24 fps; 6 acoustic maps
-    (15 x 20, 12 fps) hold a Gaussian lobe on it; 8 microphones on a 0.2 m circle carry 6 frames of
-    1024 noise samples at 12288 Hz.
+    ``seq/`` is laid out as ``vibrotrack synth av-drone --quick --out seq`` writes it: a textured
+    35 x 18 px target moves from (95, 128) across 12 RGB frames of 320 x 240 at 24 fps; 6 acoustic
+    maps (30 x 40, 12 fps) hold a Gaussian lobe on it; 8 microphones on a 0.2 m circle carry 6 frames
+    of 1024 noise samples at 12288 Hz. ``fan.npy`` (with ``fan.json``) is 0.2 s of 64 x 64 frames at
+    2000 fps with a 12 x 12 px patch flickering at 111 Hz.
     """
     from vibrotrack.pipeline.acoustic.imaging import write_geometry
     from vibrotrack.pipeline.io.boxes import write_boxes
@@ -95,24 +98,30 @@ def sequence_dir(tmp_path_factory):
     seq = root / "seq"
     seq.mkdir()
     rng = np.random.default_rng(7)
-    T, H, W, w, h = 12, 120, 160, 24, 16
+    T, H, W, w, h = 12, 240, 320, 35, 18
     background = rng.integers(60, 120, size=(H, W, 3), dtype=np.uint8)
     target = rng.integers(0, 256, size=(h, w, 3), dtype=np.uint8)
     frames = np.repeat(background[None], T, axis=0)
     boxes = []
     for t in range(T):
-        x, y = 40 + 3 * t, 50 + t
+        x, y = 95 + 3 * t, 128 - t
         frames[t, y:y + h, x:x + w] = target
         boxes.append((x, y, w, h))
     np.save(seq / "visible.npy", frames)
     write_boxes(seq / "groundtruth.txt", np.array(boxes, dtype=np.float64))
-    yy, xx = np.mgrid[0:15, 0:20]
-    lobes = [np.exp(-(((xx + 0.5) * 8 - (x + w / 2)) ** 2 + ((yy + 0.5) * 8 - (y + h / 2)) ** 2) / 200.0)
-             for x, y, _, _ in boxes[::2]]
+    yy, xx = (np.mgrid[0:30, 0:40] + 0.5) * 8
+    lobes = [np.exp(-((xx - (x + w / 2)) ** 2 + (yy - (y + h / 2)) ** 2) / 400.0) for x, y, _, _ in boxes[::2]]
     np.save(seq / "acoustic.npy", np.stack(lobes).astype(np.float32))
     angles = np.linspace(0, 2 * np.pi, 8, endpoint=False)
     write_geometry(seq / "geometry.xml", np.c_[0.2 * np.cos(angles), 0.2 * np.sin(angles), np.zeros(8)])
     np.save(seq / "signals.npy", rng.normal(0.0, 0.1, size=(6 * 1024, 8)).astype(np.float32))
+
+    fps, n = 2000, 400
+    on = (np.arange(n) * 111 / fps) % 1.0 < 0.5
+    fan = rng.integers(40, 60, size=(n, 64, 64), dtype=np.uint8)
+    fan[:, 26:38, 26:38] = np.where(on, 200, 40).astype(np.uint8)[:, None, None]
+    np.save(root / "fan.npy", fan)
+    (root / "fan.json").write_text(json.dumps({"fps": fps}))
     return root
 
 
@@ -152,17 +161,27 @@ def _links(page):
     text = _FENCE.sub("", page.read_text(encoding="utf-8"))
     text = re.sub(r"`[^`\n]*`", "", text)
     return [t for t in _LINK.findall(text) + re.findall(r"<img[^>]*\bsrc=\"([^\"]+)\"", text)
-            if not re.match(r"^[a-z][a-z0-9+.-]*:", t, re.I) and not t.startswith("#")]
+            if not re.match(r"^[a-z][a-z0-9+.-]*:", t, re.I)]
+
+
+def _anchors(page):
+    """GitHub's anchors of the headings of ``page``: lower case, punctuation dropped, spaces to ``-``."""
+    text = _FENCE.sub("", page.read_text(encoding="utf-8"))
+    return {re.sub(r"[^\w\- ]", "", h.strip().lower()).replace(" ", "-")
+            for h in re.findall(r"^#{1,6}\s+(.+?)\s*#*\s*$", text, re.M)}
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_resolve(page):
     broken = []
     for target in _links(page):
-        path = (page.parent / target.split("#", 1)[0]).resolve()
+        file, _, anchor = target.partition("#")
+        path = (page.parent / file).resolve() if file else page
         if not path.exists() or ROOT.resolve() not in (path, *path.parents):
             broken.append(target)
-    assert not broken, f"{page.relative_to(ROOT)} links to files that are not in the repository: {broken}"
+        elif anchor and path.suffix == ".md" and anchor not in _anchors(path):
+            broken.append(target)
+    assert not broken, f"{page.relative_to(ROOT)} links to files or headings that are not in the repository: {broken}"
 
 
 def _tracked_files():
