@@ -4,8 +4,9 @@
   (``seq/`` as ``vibrotrack synth av-drone --quick --out seq`` lays it out, and ``fan.npy``), unless
   the line before its fence is ``<!-- docs-test: skip (reason) -->``. A ```python block of a docs/ page runs when the
   line before its fence is ``<!-- docs-test: run -->``.
-* Every ``vibrotrack ...`` line of a ```bash block (README.md and docs/) parses with the command
-  line's own parser, so a renamed command or option cannot stay in the docs.
+* Every ``vibrotrack ...`` line of a ```bash block, and every ``$ vibrotrack ...`` line of a
+  ```console block (README.md and docs/), parses with the command line's own parser, so a renamed
+  command or option cannot stay in the docs.
 * Relative links and images of README.md and docs/*.md point to files of the repository, and the
   sections of docs/method.md that code and docs cite (``method.md §2.1``) exist.
 * No tracked text file refers to material outside the repository (the project's private notes).
@@ -71,7 +72,11 @@ def _command_lines():
                 continue
             joined = body.replace("\\\n", " ")
             for k, raw in enumerate(joined.splitlines()):
-                cmd = raw.strip().removeprefix("$ ")
+                cmd = raw.strip()
+                if lang == "console":  # commands after a "$ " prompt; the other lines are their output
+                    if not cmd.startswith("$ "):
+                        continue
+                    cmd = cmd[2:]
                 for part in re.split(r"\s*&&\s*", cmd):
                     words = shlex.split(part, comments=True)
                     while words and "=" in words[0] and not words[0].startswith("-"):
