@@ -8,6 +8,17 @@ import numpy as np
 SETUP_LENGTH = 13488  # covers every SETUP field the reader uses, dFrameRate included
 
 
+def smooth_rgb(T, H, W, top):
+    """``(T, H, W, 3)`` float RGB frames whose colours vary slowly in space (and red in time), in ``0..top``:
+    a scene that demosaicing recovers closely."""
+    y, x = np.mgrid[0:H, 0:W]
+    t = np.arange(T)[:, None, None]
+    r = (0.3 + 0.2 * np.sin(0.2 * x + 0.3 * t)) * top
+    g = (0.5 + 0.2 * np.cos(0.15 * y)) * top + 0 * t
+    b = (0.4 + 0.1 * np.sin(0.1 * (x + y))) * top + 0 * t
+    return np.stack([r, g, b], axis=-1)
+
+
 def pack10(codes):
     """Inverse of :func:`vibrotrack.pipeline.io.cine.unpack10`: 10-bit codes, four in five bytes."""
     v = np.asarray(codes, dtype=np.uint16).reshape(-1, 4)

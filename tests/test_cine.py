@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from camera_files import pack10, write_cine
+from camera_files import pack10, smooth_rgb, write_cine
 from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.io.cfa import mosaic
 from vibrotrack.pipeline.io.cine import LINLUT, CineFile, CineTimestampWarning, unpack10
@@ -104,18 +104,9 @@ def test_packed_10_bit_is_linearised(tmp_path):
         np.testing.assert_array_equal(src.read(), LINLUT[codes])
 
 
-def _smooth_rgb(T, H, W, top):
-    y, x = np.mgrid[0:H, 0:W]
-    t = np.arange(T)[:, None, None]
-    r = (0.3 + 0.2 * np.sin(0.2 * x + 0.1 * t)) * top
-    g = (0.5 + 0.2 * np.cos(0.15 * y)) * top + 0 * t
-    b = (0.4 + 0.1 * np.sin(0.1 * (x + y))) * top + 0 * t
-    return np.stack([r, g, b], axis=-1)
-
-
 @pytest.mark.parametrize("pattern", ["RGGB", "BGGR", "GRBG", "GBRG"])
 def test_colour_cine_is_demosaiced_to_luminance(tmp_path, pattern):
-    rgb = _smooth_rgb(3, 24, 32, 4000).astype(np.uint16)
+    rgb = smooth_rgb(3, 24, 32, 4000).astype(np.uint16)
     plane = mosaic(rgb, pattern)
     path = write_cine(tmp_path / "c.cine", plane, 2000.0, storage="16", pattern=pattern)
     with open_source(path) as src:
@@ -128,7 +119,7 @@ def test_colour_cine_is_demosaiced_to_luminance(tmp_path, pattern):
 
 
 def test_interpolated_rgb_cine(tmp_path):
-    rgb = _smooth_rgb(2, 8, 8, 200).astype(np.uint8)
+    rgb = smooth_rgb(2, 8, 8, 200).astype(np.uint8)
     path = write_cine(tmp_path / "rgb.cine", rgb, 100.0, storage="24")
     with open_source(path) as src:
         np.testing.assert_allclose(src.read(), luminance(rgb), atol=1e-4)

@@ -8,6 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from camera_files import smooth_rgb
 from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.io.cfa import mosaic
 from vibrotrack.pipeline.io.mraw import read_header, write_mraw
@@ -28,20 +29,11 @@ def test_real_mraw_matches_pymraw_bit_exact():
     np.testing.assert_array_equal(ours, np.asarray(ref))
 
 
-def _smooth_rgb(T, H, W, top):
-    y, x = np.mgrid[0:H, 0:W]
-    t = np.arange(T)[:, None, None]
-    r = (0.3 + 0.2 * np.sin(0.2 * x + 0.3 * t)) * top
-    g = (0.5 + 0.2 * np.cos(0.15 * y)) * top + 0 * t
-    b = (0.4 + 0.1 * np.sin(0.1 * (x + y))) * top + 0 * t
-    return np.stack([r, g, b], axis=-1)
-
-
 @pytest.mark.parametrize("pattern", ["RGGB", "BGGR", "GRBG", "GBRG"])
 @pytest.mark.parametrize("bits,header", [(8, "cih"), (12, "cihx"), (16, "cih")])
 def test_raw_mraw_is_demosaiced_to_luminance(tmp_path, pattern, bits, header):
     top = 255 if bits == 8 else 4000
-    rgb = _smooth_rgb(4, 24, 32, top).astype(np.uint8 if bits == 8 else np.uint16)
+    rgb = smooth_rgb(4, 24, 32, top).astype(np.uint8 if bits == 8 else np.uint16)
     plane = mosaic(rgb, pattern)
     hdr = write_mraw(tmp_path / "c", plane, 30000, bits=bits, header=header, bayer=pattern)
     assert read_header(hdr).pattern == pattern

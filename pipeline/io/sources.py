@@ -395,7 +395,19 @@ class VideoSource(Source):
 
 
 class _CameraFileSource(Source):
-    """Frames of a memory-mapped camera file ``self._f`` (an MRAW or cine reader)."""
+    """Frames of a memory-mapped camera file: ``reader`` is an MRAW or cine reader (``header``
+    with ``width``, ``height``, ``n_frames``, ``fps``; ``dtype``, ``frames_in_file``, ``read``)."""
+
+    def __init__(self, reader, path, fps, gray, bit_depth):
+        super().__init__(gray)
+        self._f = reader
+        h = reader.header
+        self.path = os.fspath(path)
+        self.fps = _check_fps(fps, self.path) if fps is not None else h.fps
+        self.n_frames = h.n_frames
+        self.frame_shape = (h.height, h.width)
+        self.dtype = reader.dtype
+        self.bit_depth = bit_depth
 
     def _read(self, start, stop):
         return self._f.read(start, stop)
@@ -421,17 +433,11 @@ class MrawSource(_CameraFileSource):
     """
 
     def __init__(self, header_path, fps=None, gray=True, mraw_path=None, bayer=None, raw=False):
-        super().__init__(gray)
         from vibrotrack.pipeline.io.mraw import MrawFile
 
-        self._f = MrawFile(header_path, mraw_path, bayer=bayer, raw=raw)
-        h = self._f.header
-        self.path = os.fspath(header_path)
-        self.fps = _check_fps(fps, self.path) if fps is not None else h.fps
-        self.n_frames = h.n_frames
-        self.frame_shape = (h.height, h.width)
-        self.dtype = self._f.dtype
-        self.bit_depth = h.effective_bits if h.bits > 8 else 8
+        f = MrawFile(header_path, mraw_path, bayer=bayer, raw=raw)
+        h = f.header
+        super().__init__(f, header_path, fps, gray, h.effective_bits if h.bits > 8 else 8)
 
 
 class CineSource(_CameraFileSource):
@@ -443,17 +449,10 @@ class CineSource(_CameraFileSource):
     """
 
     def __init__(self, path, fps=None, gray=True, raw=False):
-        super().__init__(gray)
         from vibrotrack.pipeline.io.cine import CineFile
 
-        self._f = CineFile(path, raw=raw)
-        h = self._f.header
-        self.path = os.fspath(path)
-        self.fps = _check_fps(fps, self.path) if fps is not None else h.fps
-        self.n_frames = h.n_frames
-        self.frame_shape = (h.height, h.width)
-        self.dtype = self._f.dtype
-        self.bit_depth = h.bit_depth
+        f = CineFile(path, raw=raw)
+        super().__init__(f, path, fps, gray, f.header.bit_depth)
         self._header_times = fps is None
 
     @property
