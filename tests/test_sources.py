@@ -222,3 +222,21 @@ def test_folder_with_a_frame_of_another_size(tmp_path, gray8):
     src = open_source(tmp_path, fps=100)
     with pytest.raises(InputError, match="frame 4 is 16x13 pixels; the first image is 16x12"):
         src.read()
+
+
+@pytest.mark.parametrize("ext,words", [(".raw", "export it from the camera software"), (".seq", "StreamPix")])
+def test_camera_formats_not_read_exactly_are_refused_by_name(tmp_path, ext, words):
+    """Never handed to OpenCV's FFmpeg backend, which would decode them to 8-bit BGR or fail vaguely."""
+    path = tmp_path / f"clip{ext}"
+    path.write_bytes(b"\0" * 4096)
+    with pytest.raises(InputError, match=rf"high-speed camera format \({ext}\).*{words}"):
+        open_source(path)
+
+
+def test_mraw_without_header_and_cine_without_signature(tmp_path):
+    (tmp_path / "a.mraw").write_bytes(b"\0" * 64)
+    with pytest.raises(InputError, match=r"no a\.cih or \.cihx header beside it"):
+        open_source(tmp_path / "a.mraw")
+    (tmp_path / "b.cine").write_bytes(b"RIFF" + b"\0" * 200)
+    with pytest.raises(InputError, match="a Phantom cine file starts with b'CI'"):
+        open_source(tmp_path / "b.cine")
