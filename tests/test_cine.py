@@ -234,3 +234,11 @@ def test_fuzzed_header_reads_or_refuses_small(tmp_path, field, value):
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
     assert peak < 4 << 20  # bytes: nothing sized by a corrupt field is allocated
+
+
+def test_images_beyond_the_file_are_refused_at_open(good):
+    data = open(good, "rb").read()
+    table = struct.unpack_from("<I", data, 32)[0]
+    _patch(good, table, "q", len(data) + 10)
+    with pytest.raises(InputError, match=r"image 0 \(offset \d+, 128 bytes\) lies beyond the end"):
+        open_source(good)

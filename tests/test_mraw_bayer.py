@@ -104,3 +104,11 @@ def test_fuzzed_cih_reads_or_refuses_in_one_line(tmp_path, key, value):
             src.read()
     except InputError as exc:
         assert "\n" not in str(exc) and str(tmp_path) in str(exc)
+
+
+def test_absurd_size_is_refused_at_open(tmp_path):
+    hdr = write_mraw(tmp_path / "big", np.zeros((2, 4, 4), np.uint8), 1000)
+    _edit(hdr, "Image Width", "100000")
+    _edit(hdr, "Image Height", "100000")
+    with pytest.raises(InputError, match=r"big\.mraw: 32 bytes, not one whole frame of the 10000000000 bytes"):
+        open_source(hdr)

@@ -383,6 +383,9 @@ class CineFile:
         self.header = h = read_cine_header(path, self._map)
         self.raw = bool(raw)
         self.frames_in_file = self._check_images(size)
+        if self.frames_in_file == 0:
+            raise InputError(f"{path}: image 0 (offset {int(h.image_offsets[0])}, {h.image_bytes} bytes) lies beyond "
+                             f"the end of the {size}-byte file")
         self.dtype = np.dtype(np.uint8 if h.bit_count in (8, 24) and h.bi_compression == 0 else np.uint16)
         if (h.pattern and not self.raw) or h.rgb:
             self.dtype = np.dtype(np.float32)

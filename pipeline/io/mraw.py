@@ -225,6 +225,9 @@ class MrawFile:
             raise InputError(f"{self.header_path}: {h.width}x{h.height} {h.bits}-bit frames are not a whole number of bytes")
         size = os.path.getsize(self.path)
         self.frames_in_file = size // h.frame_bytes
+        if self.frames_in_file == 0:
+            raise InputError(f"{self.path}: {size} bytes, not one whole frame of the {h.frame_bytes} bytes that "
+                             f"{self.header_path} gives ({h.width} x {h.height} pixels at {h.bits} bit)")
         self._map = np.memmap(self.path, dtype=np.uint8, mode="r") if size else np.zeros(0, np.uint8)
         self.dtype = np.dtype(np.uint8 if h.bits == 8 else np.uint16)
         if h.pattern and not self.raw:
