@@ -331,10 +331,10 @@ def read_cine_header(path, buf=None):
         fps = float(setup["FrameRate"])
     if not 0 < fps <= 1e9:
         raise InputError(f"{path}: setup FrameRate {setup['FrameRate']}; expected a positive frame rate")
-    if bi_compression == 0 and bit_count == 8:
-        real_bpp_max = 8
+    if bi_compression == 0:
+        real_bpp_max = 8 if bit_count in (8, 24) else 16
     else:
-        real_bpp_max = {256: 10, 1024: 12}.get(bi_compression, 16)
+        real_bpp_max = 10 if bi_compression == 256 else 12
     real_bpp = setup.get("RealBPP") or real_bpp_max
     if not 1 <= real_bpp <= real_bpp_max:
         raise InputError(f"{path}: setup RealBPP {real_bpp}; expected 1 to {real_bpp_max} for this storage")
