@@ -3,7 +3,7 @@
 Per video frame the tracker (i) resamples the acoustic map (36 x 48 at 12 fps) onto the video's grid
 and frame time, (ii) correlates the visible RGB frame with the template (three channel surfaces,
 averaged) and the acoustic map with its template, over the whole frame, (iii) takes the peaks,
-gates them, and fuses. Goal (issue 5): >= 60 frames/s at 640 x 480 on this project's 2-core CPU.
+gates them, and fuses.
 
 Records (``kernel``):
 

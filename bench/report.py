@@ -349,8 +349,8 @@ def _footnotes(run_doc):
              "quote: a streaming twin and the fastest plain NumPy/SciPy/OpenCV formulation are both timed)."]
     stand_ins = sorted({r["kernel"] for r in rows if is_stand_in(r)})
     if stand_ins:
-        notes.append("† the public name still pointed at its NumPy/SciPy twin when this ran (the Taichi kernel "
-                     f"had not landed): {', '.join(stand_ins)}; its ratio is twin against twin.")
+        notes.append("† the public name pointed at its NumPy/SciPy twin in this run (no Taichi kernel behind it): "
+                     f"{', '.join(stand_ins)}; its ratio is twin against twin.")
     return notes
 
 

@@ -111,8 +111,8 @@ def run(args):
         write_performance_page(run_doc, docs, source=source)
         print(f"wrote {docs}", file=sys.stderr)
     plots = paths["plots"]
-    print(f"wrote {paths['json']}, {paths['markdown']}" + (f", {len(plots)} plot(s)" if plots else ""),
-          file=sys.stderr)
+    written = ([] if args.from_json and len(args.from_json) == 1 else [str(paths["json"])]) + [str(paths["markdown"])]
+    print(f"wrote {', '.join(written)}" + (f", {len(plots)} plot(s)" if plots else ""), file=sys.stderr)
     for e in run_doc["errors"]:
         print(f"bench: {e['arch']}, {e['suite'] or 'all suites'}: {e['error']}", file=sys.stderr)
     return 1 if run_doc["errors"] and not args.from_json else 0
