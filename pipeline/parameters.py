@@ -28,28 +28,28 @@ _FALSE = ("0", "false", "no", "off", "n")
 def number(value):
     """A finite float, from a number or its text."""
     if isinstance(value, bool):
-        raise ValueError(f"expected a number; got {value!r}")
+        raise ValueError(f"must be a number; got {value!r}")
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"expected a number; got {value!r}") from None
+        raise ValueError(f"must be a number; got {value!r}") from None
     if not math.isfinite(v):
-        raise ValueError(f"expected a finite number; got {value!r}")
+        raise ValueError(f"must be finite; got {value!r}")
     return v
 
 
 def integer(value):
     """An int, from an integer, an integral float or its text (``"12"``, ``"12.0"``)."""
     if isinstance(value, bool):
-        raise ValueError(f"expected an integer; got {value!r}")
+        raise ValueError(f"must be an integer; got {value!r}")
     if isinstance(value, int):
         return value
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise ValueError(f"expected an integer; got {value!r}") from None
+        raise ValueError(f"must be an integer; got {value!r}") from None
     if not v.is_integer():
-        raise ValueError(f"expected an integer; got {value!r}")
+        raise ValueError(f"must be an integer; got {value!r}")
     return int(v)
 
 
@@ -67,7 +67,7 @@ def flag(value):
         return True
     if word in _FALSE:
         return False
-    raise ValueError(f"expected 1/0, true/false or yes/no; got {value!r}")
+    raise ValueError(f"must be 1/0, true/false or yes/no; got {value!r}")
 
 
 def integers(value):
@@ -76,9 +76,9 @@ def integers(value):
     try:
         vals = [integer(p) for p in parts]
     except ValueError:
-        raise ValueError(f"expected integers separated by commas; got {value!r}") from None
+        raise ValueError(f"must be integers separated by commas; got {value!r}") from None
     if not vals or any(v < 0 for v in vals):
-        raise ValueError(f"expected integers >= 0 separated by commas; got {value!r}")
+        raise ValueError(f"must be integers >= 0 separated by commas; got {value!r}")
     return vals
 
 
@@ -101,9 +101,9 @@ def box(value):
     try:
         vals = [number(p) for p in parts]
     except ValueError:
-        raise ValueError(f"expected four numbers x,y,w,h; got {value!r}") from None
+        raise ValueError(f"must be four numbers x,y,w,h; got {value!r}") from None
     if len(vals) != 4:
-        raise ValueError(f"expected four numbers x,y,w,h; got {len(vals)} in {value!r}")
+        raise ValueError(f"must be four numbers x,y,w,h; got {len(vals)} in {value!r}")
     return vals
 
 
@@ -114,7 +114,7 @@ def band_choice(value):
     try:
         return integer(value)
     except ValueError:
-        raise ValueError(f"expected 'sum' or an integer; got {value!r}") from None
+        raise ValueError(f"must be 'sum' or an integer; got {value!r}") from None
 
 
 @dataclass(frozen=True)
@@ -126,7 +126,7 @@ class Parameter:
     name : str
         The keyword (``half_width``); the command-line option is ``--half-width``.
     parse : callable
-        ``parse(value) -> typed value``; raises ``ValueError`` saying what it expected.
+        ``parse(value) -> typed value``; raises ``ValueError("must be ...; got ...")``.
     default : object
         The function's default (``None``: not given). Ignored when ``required``.
     help : str
@@ -157,10 +157,10 @@ class Parameter:
         return self.parse is flag
 
     def convert(self, value):
-        """``value`` as the function takes it; ``ValueError`` saying what was expected."""
+        """``value`` as the function takes it; ``ValueError("must be ...; got ...")`` otherwise."""
         v = self.parse(value)
         if self.choices is not None and v not in self.choices:
-            raise ValueError(f"expected one of {', '.join(map(str, self.choices))}; got {value!r}")
+            raise ValueError(f"must be one of {', '.join(map(str, self.choices))}; got {value!r}")
         return v
 
 
@@ -206,5 +206,5 @@ def parse_parameters(table, values, where="", label=None):
         try:
             out[p.name] = p.convert(value)
         except ValueError as exc:
-            raise InputError(f"{lead}{label(key, p)}: {exc}") from None
+            raise InputError(f"{lead}{label(key, p)} {exc}") from None
     return out

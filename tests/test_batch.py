@@ -1,4 +1,4 @@
-"""Scale-out on Dask (issue 8): batches of recordings, tiles of one recording, worker set-up.
+"""Scale-out on Dask: batches of recordings, tiles of one recording, worker set-up.
 
 One module-scoped LocalCluster of 2 worker processes on loopback (no dashboard) serves every test
 that needs workers; the workers initialise the arch under test (VIBROTRACK_ARCH) lazily in their
@@ -375,9 +375,9 @@ def test_batch_cli_usage_errors(tmp_path, capsys):
     recs = tmp_path / "recs"
     recs.mkdir()
     np.save(recs / "r.npy", _recording(1, T=20))
-    for header, cell, words in [("theta1", "abc", "line 3: column 'theta1': expected a number"),
+    for header, cell, words in [("theta1", "abc", "line 3: column 'theta1' must be a number"),
                                 ("speed", "3", "line 3: column 'speed' is not a parameter"),
-                                ("video", "maybe", "line 3: column 'video': expected 1/0")]:
+                                ("video", "maybe", "line 3: column 'video' must be 1/0")]:
         m = tmp_path / f"m_{header}.csv"
         m.write_text(f"recording,name,{header}\nrecs/r.npy,a,\nrecs/r.npy,b,{cell}\n")
         out = tmp_path / f"o_{header}"

@@ -128,7 +128,7 @@ def _bad_cases(tmp):
         "no fps": ([tmp / "bare.npy"], "give it with fps"),
         "nyquist": ([tmp / "ok.npy", "--fps", "200"], "Nyquist"),
         "corrupt npy": ([tmp / "corrupt.npy", "--fps", "2000"], "not a readable .npy"),
-        "bad maps": ([tmp / "ok.npy", "--fps", "2000", "--maps", "a,b"], "--maps: expected integers"),
+        "bad maps": ([tmp / "ok.npy", "--fps", "2000", "--maps", "a,b"], "--maps must be integers"),
     }
 
 

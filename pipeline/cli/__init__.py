@@ -89,14 +89,22 @@ def parameter_values(args, table):
 
 @contextlib.contextmanager
 def warnings_printed(command):
-    """Print every warning raised inside as ``vibrotrack COMMAND: warning: ...`` on stderr."""
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
+    """Print each ``UserWarning`` raised inside as ``vibrotrack COMMAND: warning: ...`` on stderr.
+
+    Other categories (a library's ``DeprecationWarning``...) keep the interpreter's filters and
+    display.
+    """
+    caught = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
             yield
-        finally:
-            for w in caught:
+    finally:
+        for w in caught:
+            if issubclass(w.category, UserWarning):
                 print(f"vibrotrack {command}: warning: {w.message}", file=sys.stderr)
+            else:
+                warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
 def pair(text, sep, option, conv):

@@ -6,14 +6,18 @@ scheduler given by address); nothing is home-made.
 Batches
 -------
 :func:`run_batch` takes a manifest (CSV, one recording per row with its own parameters, or a
-glob), submits one task per recording and writes, per recording, exactly the files the single
-command writes (``vibrotrack locate`` / ``vibrotrack track``) into ``OUT/<name>/``, plus
+glob), submits one task per recording and writes, per recording, exactly the files of
+:func:`~vibrotrack.pipeline.vibration.folder.locate_to_folder` /
+:func:`~vibrotrack.pipeline.fusion.folder.track_to_folder` (``vibrotrack locate`` / ``track``) into
+``OUT/<name>/``, plus
 ``OUT/index.csv`` (recording, status, frames, seconds, error). Each recording is written into a
 private folder under ``OUT/.partial/`` and renamed to ``OUT/<name>`` when complete (an atomic
 rename on one file system), so a folder ``OUT/<name>`` is always complete, a re-run skips it, and a
 task that runs twice (a worker lost after finishing) cannot write it twice: the second rename
 fails and its copy is discarded. Paths of the private folder in the JSON files the command wrote
-(``summary.json`` lists its outputs) are rewritten to the final folder before the rename. A failing
+(``summary.json`` lists its outputs) are rewritten to the final folder before the rename. A
+manifest's columns are those functions' keyword arguments, typed by their parameter tables
+(:func:`check_parameters`); every row is checked before anything runs. A failing
 recording is reported in ``index.csv``, leaves no folder (partial files discarded), does not stop
 the others and is retried by a re-run; a worker that dies is replaced and its task retried on
 another worker by the Dask scheduler (``distributed.scheduler.allowed-failures`` times).
@@ -68,8 +72,8 @@ def read_manifest(manifest):
         * a CSV file with a header: a column ``recording`` (or ``path``) holding each recording's
           path (relative paths are relative to the CSV's folder), an optional ``name`` column (the
           output folder's name; default the file name without suffix) and any other columns as that
-          recording's parameters (options of the single command by their long name, ``-`` or
-          ``_``; an empty cell means the batch-wide value);
+          recording's parameters (keyword arguments of the entry point, ``-`` or ``_``; an empty
+          cell means the batch-wide value);
         * a glob pattern (``"archive/*.npy"``): every match, default parameters;
         * a list of paths or of dicts like the CSV's rows.
 
@@ -167,8 +171,9 @@ def process_recording(command, recording, name, out_root, params=None, arch=None
     Parameters
     ----------
     command : {"locate", "track"} or callable
-        The single command whose files to write, or ``runner(recording, out_dir, **params) -> dict``
-        (a dict with ``frames`` if known).
+        :func:`locate_recording` / :func:`track_recording`, or ``runner(recording, out_dir,
+        **params)`` returning a dict with ``frames``, or an object with a ``frames`` attribute
+        (``None``: unknown).
     recording : str
         Path of the recording.
     name : str
@@ -176,7 +181,7 @@ def process_recording(command, recording, name, out_root, params=None, arch=None
     out_root : str
         The batch's output folder (shared by all workers).
     params : dict, optional
-        Options for this recording.
+        Keyword arguments for this recording.
     arch : str, optional
         Backend for the worker (see :func:`worker_init`).
     run_id : str, optional
@@ -378,12 +383,13 @@ def run_batch(manifest, out, command="locate", *, options=None, client=None, sch
     manifest : str, path or list
         See :func:`read_manifest`.
     out : str or path
-        Output folder: ``out/<name>/`` per recording (the single command's files) and ``out/index.csv``.
+        Output folder: ``out/<name>/`` per recording (the entry point's files) and ``out/index.csv``.
     command : {"locate", "track"} or callable
-        What to run per recording; a callable ``runner(recording, out_dir, **params) -> dict`` runs
-        instead (it must be importable or picklable on the workers).
+        What to run per recording; a callable ``runner(recording, out_dir, **params)`` runs
+        instead (it must be importable or picklable on the workers; its parameters are passed
+        unchecked).
     options : dict, optional
-        Options for every recording; a manifest row's own parameters override them.
+        Keyword arguments for every recording; a manifest row's own parameters override them.
     client : distributed.Client, optional
         Where to run. Without it, ``scheduler`` (an address) or a new local cluster of ``workers``
         processes is used and closed afterwards.
@@ -397,6 +403,12 @@ def run_batch(manifest, out, command="locate", *, options=None, client=None, sch
     list of dict
         The rows of ``out/index.csv`` in manifest order. Recordings already complete in ``out``
         are ``skipped`` (their frames and seconds carried over from the previous index).
+
+    Raises
+    ------
+    InputError
+        A bad manifest, or a column or option that the command does not take or whose value does
+        not convert (naming the manifest, the line and the column), before anything is written.
     """
     records = read_manifest(manifest)
     base = dict(options or {})

@@ -27,8 +27,8 @@ The scenes (all coordinates in the camera's frame: x right, y down, z forward, m
     low-frequency noise, uncorrelated between microphones) and a ground reflection.
 
 Sound propagation is Acoular's: every source is an ``acoular.MovingPointSource`` on the true
-trajectory (a table-driven ``Trajectory``, linear interpolation of a dense path: Acoular's spline
-evaluation was the bottleneck); uncorrelated sensor noise is added per microphone. Everything random
+trajectory (a table-driven ``Trajectory``: linear interpolation of a dense path, much cheaper than
+Acoular's spline evaluation); uncorrelated sensor noise is added per microphone. Everything random
 comes from ``numpy.random.default_rng(seed)``: the same seed gives the same files.
 """
 

@@ -12,13 +12,13 @@ per-frame table (ten numbers a frame) and the maps asked for are all that is kep
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.parameters import number
 
 __all__ = ["VibrationLocalizer", "LocalizationResult", "SourceBroke", "TABLE_COLUMNS", "design_bandpass", "chunk_table"]
 
@@ -54,14 +54,10 @@ def design_bandpass(fps, f0, half_width, order=2):
 
 
 def _num(x, name, lo=None, lo_open=False, hi=None, hi_open=False):
-    if isinstance(x, bool):
-        raise InputError(f"{name} must be a number; got {x!r}")
     try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a number; got {x!r}") from None
-    if not math.isfinite(v):
-        raise InputError(f"{name} must be finite; got {x!r}")
+        v = number(x)
+    except ValueError as exc:
+        raise InputError(f"{name} {exc}") from None
     if lo is not None and (v <= lo if lo_open else v < lo):
         raise InputError(f"{name} must be {'>' if lo_open else '>='} {lo:g}; got {v:g}")
     if hi is not None and (v >= hi if hi_open else v > hi):
