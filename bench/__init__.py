@@ -18,8 +18,25 @@ process per suite and backend, and writes JSON, Markdown tables and plots. The m
 Nothing here initialises Taichi at import; the workers do.
 """
 
+import re
+from pathlib import Path
+
 from vibrotrack.pipeline.errors import InputError
 
 
 class HarnessError(InputError):
     """Bad request to the benchmark harness (unknown suite, bad sizes, unreadable results)."""
+
+
+def source_checkout():
+    """The root of the vibrotrack source tree the package runs from, or None (an installed wheel).
+
+    It is the folder above ``bench/`` when that holds the project's ``pyproject.toml`` (an editable
+    install, or a run from the checkout).
+    """
+    root = Path(__file__).resolve().parent.parent
+    try:
+        text = (root / "pyproject.toml").read_text(encoding="utf-8")
+    except OSError:
+        return None
+    return root if re.search(r'^name\s*=\s*"vibrotrack"', text, re.M) else None

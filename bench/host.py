@@ -168,9 +168,14 @@ def host_label(host):
 
 
 def _git(args):
-    here = Path(__file__).resolve().parent
+    """Output of ``git ARGS`` in the source checkout (None in an installed package, or without git)."""
+    from vibrotrack.bench import source_checkout
+
+    root = source_checkout()
+    if root is None:
+        return None
     try:
-        res = subprocess.run(["git", *args], capture_output=True, text=True, cwd=here, timeout=10)
+        res = subprocess.run(["git", *args], capture_output=True, text=True, cwd=root, timeout=10)
     except (OSError, subprocess.SubprocessError):
         return None
     return res.stdout.strip() if res.returncode == 0 else None

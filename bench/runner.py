@@ -30,7 +30,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import vibrotrack.bench as bench_package
-from vibrotrack.bench import HarnessError
+from vibrotrack.bench import HarnessError, source_checkout
 from vibrotrack.bench.host import host_fingerprint, machine_identity
 from vibrotrack.bench.records import SCHEMA_VERSION, save
 from vibrotrack.bench.schema import schema_errors, validate
@@ -40,20 +40,8 @@ from vibrotrack.bench.worker import NO_BACKEND
 SUITE_ORDER = ["vibration", "iir", "window", "correlation", "acoustic", "fusion"]
 #: where the package's modules lie (the source tree's bench/ in an editable install)
 BENCH_DIR = Path(bench_package.__file__).resolve().parent
-
-
-def source_checkout():
-    """The root of the vibrotrack source tree the package runs from, or None (an installed wheel).
-
-    It is the folder above ``bench/`` when that holds the project's ``pyproject.toml`` (an editable
-    install, or a run from the checkout).
-    """
-    root = BENCH_DIR.parent
-    try:
-        text = (root / "pyproject.toml").read_text(encoding="utf-8")
-    except OSError:
-        return None
-    return root if re.search(r'^name\s*=\s*"vibrotrack"', text, re.M) else None
+__all__ = ["BENCH_DIR", "SUITE_ORDER", "default_out", "discover_suites", "load_run", "merge_runs", "parse_archs",
+           "parse_sizes", "render", "run", "run_host", "source_checkout"]
 
 
 def default_out(quick=False):
