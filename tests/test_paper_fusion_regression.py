@@ -107,11 +107,16 @@ def test_fixture_exercises_the_gate(stored):
     assert gated[:, 0].any() and gated[:, 1].any()
 
 
+def test_paper_rule_is_the_default(stored):
+    boxes, weights, mods = run(None, {}, stored["visible"], stored["acoustic"], stored["box"])
+    np.testing.assert_array_equal(mods[..., [0, 1, 5]], stored["default/paper/mods"][..., [0, 1, 5]])
+
+
 @pytest.mark.parametrize("config", list(CONFIGS))
 @pytest.mark.parametrize("matcher", ["reference", "default"])
 def test_paper_rule_reproduces_stored_outputs(stored, matcher, config):
-    boxes, weights, mods = run(_matchers()[matcher], CONFIGS[config], stored["visible"], stored["acoustic"],
-                               stored["box"])
+    kw = {**CONFIGS[config], "fusion": "paper"}
+    boxes, weights, mods = run(_matchers()[matcher], kw, stored["visible"], stored["acoustic"], stored["box"])
     key = f"{matcher}/{config}"
     if matcher == "reference":
         np.testing.assert_array_equal(boxes, stored[f"{key}/boxes"])

@@ -44,6 +44,7 @@ __all__ = [
     "TemplateTracker",
     "FusionTracker",
     "UPDATE_POLICIES",
+    "FUSION_RULES",
 ]
 
 #: Template-update policies: keep the first template (the paper), replace it every frame, or
@@ -156,7 +157,11 @@ class ModalityStep:
 
     ``x, y`` is the kept top-left corner (after the gate), ``score`` the correlation there,
     ``std`` the standard deviation of the whole surface, ``peak_x, peak_y, peak_score`` the raw
-    argmax before the gate, ``gated`` whether the gate rejected the peak.
+    argmax before the gate, ``gated`` whether the gate rejected the peak. Under the adaptive rule
+    (:mod:`.adaptive`) ``x, y, score`` are the chosen candidate, ``gated`` says that no candidate
+    passed the innovation gate, and ``terms`` holds the confidence terms (:data:`.adaptive.TERMS`,
+    their product ``confidence``, and the raw ``z``, ``snr_db`` and ``innovation``); None under the
+    paper's rule.
     """
 
     name: str
@@ -170,6 +175,7 @@ class ModalityStep:
     peak_y: float
     peak_score: float
     gated: bool
+    terms: dict | None = None
 
     @property
     def box(self):
@@ -178,12 +184,20 @@ class ModalityStep:
 
 @dataclass
 class FusionStep:
-    """The fused estimate of one frame: box ``(x, y, w, h)`` (float), weights ``(N,)``, modalities."""
+    """The fused estimate of one frame: box ``(x, y, w, h)`` (float), weights ``(N,)``, modalities.
+
+    Under the adaptive rule ``prediction`` is the motion model's predicted top-left ``(x, y)`` and
+    ``explanation`` says how the estimate came about: ``mode`` (``initial``, ``fused``, ``winner``
+    when disagreeing modalities were not averaged, ``coast`` when no modality was trusted,
+    ``reacquired``), ``position_std`` (pixels) and the box ``scale``; both None under the paper's rule.
+    """
 
     frame: int
     box: np.ndarray
     weights: np.ndarray
     modalities: list = field(default_factory=list)
+    prediction: tuple | None = None
+    explanation: dict | None = None
 
     @property
     def score(self):
@@ -339,6 +353,14 @@ class TemplateTracker:
         self.frames_seen += 1
         return step
 
+    def replace_template(self, template):
+        """Match with ``template`` (same shape and dtype as the current one) from the next frame on."""
+        self.template = np.ascontiguousarray(template)
+        if hasattr(self._matcher, "set_template"):  # keeps the matcher's work buffers
+            self._matcher.set_template(self.template)
+        else:
+            self._matcher = self._matcher_cls(self.template, self.work_shape)
+
     def _maybe_update(self, frame, step):
         if self.update == "fixed":
             return
@@ -351,11 +373,22 @@ class TemplateTracker:
             mix = (1 - self.update_rate) * self.template.astype(np.float32) + self.update_rate * patch
             new = mix.astype(np.float32) if self.template.dtype == np.float32 else \
                 np.round(mix).astype(self.template.dtype)
-        self.template = np.ascontiguousarray(new)
-        if hasattr(self._matcher, "set_template"):  # keeps the matcher's work buffers
-            self._matcher.set_template(self.template)
-        else:
-            self._matcher = self._matcher_cls(self.template, self.work_shape)
+        self.replace_template(new)
+
+    def match(self, frame):
+        """The whole correlation surface of one frame, without the gate or any state change but
+        ``last_surface``.
+
+        Returns
+        -------
+        (work, surface, SurfaceStats)
+            The frame as matched (resized at ``scale != 1``), the surface ``(sh, sw)`` on the
+            matching grid, and its statistics (``max``, ``x``, ``y``, ``mean``, ``std``).
+        """
+        work = self._check(frame)
+        surface, st = self._matcher.stats(work)
+        self.last_surface = surface
+        return work, surface, st
 
     def step(self, frame):
         """Track one frame; returns its :class:`ModalityStep`."""
@@ -390,6 +423,12 @@ class TemplateTracker:
         return out
 
 
+#: Fusion rules of :class:`FusionTracker`: the paper's (docs/method.md §2.4) and the adaptive one
+#: (:mod:`.adaptive`).
+FUSION_RULES = ("paper", "adaptive")
+_PAPER_ONLY = ("gate", "update", "update_threshold", "update_rate", "search_radius")
+
+
 class FusionTracker:
     """Fusion of pixel-aligned template trackers (docs/method.md §2.4), for 1..N modalities.
 
@@ -397,21 +436,43 @@ class FusionTracker:
     ----------
     frames : mapping name -> ndarray
         The first frame of every modality, ``(H, W, 3)`` RGB or ``(H, W)`` gray, all with the same
-        ``(H, W)`` (resample acoustic maps onto the video grid first: :mod:`.av_inputs`).
+        ``(H, W)`` (resample acoustic maps onto the video grid first: :mod:`.alignment`).
     box : sequence of 4 numbers
         Initial ``x, y, w, h``.
+    fusion : {"paper", "adaptive"}
+        ``paper``: the paper's weights ``sigma_i S_i``, per-modality gates and a fixed box (default);
+        ``adaptive``: confidence-aware weights, a motion prior, loss recovery, template care and
+        scale (:mod:`.adaptive`).
     feedback : bool
-        Feed the fused estimate back as every modality's previous position (default False).
+        Paper rule: feed the fused estimate back as every modality's previous position (default False).
     modality_options : mapping name -> dict, optional
         Options for one modality's tracker that override ``options``, e.g.
         ``{"acoustic": {"scale": 0.25}}`` (an acoustic map upsampled from 36 x 48 loses nothing when
         matched on a quarter-size grid, and costs ~1/16 of the full-size correlation).
+    adaptive : AdaptiveParameters or mapping, optional
+        Adaptive rule: its constants (``fps`` at least should be the video's).
+    levels : sequence of str, optional
+        Adaptive rule: the modalities whose values are levels (acoustic power, vibration amplitude),
+        judged against their noise floor. Default: every gray modality not named ``visible``.
     **options
-        Passed to every :class:`TemplateTracker` (``gate``, ``update``, ``update_threshold``,
-        ``update_rate``, ``search_radius``, ``scale``, ``matcher``).
+        Passed to every :class:`TemplateTracker`: ``scale``, ``matcher``; paper rule also ``gate``,
+        ``update``, ``update_threshold``, ``update_rate``, ``search_radius``.
     """
 
-    def __init__(self, frames: Mapping, box, *, feedback=False, modality_options=None, **options):
+    def __init__(self, frames: Mapping, box, *, fusion="paper", feedback=False, modality_options=None,
+                 adaptive=None, levels=None, **options):
+        if fusion not in FUSION_RULES:
+            raise ValueError(f"fusion must be one of {', '.join(FUSION_RULES)}; got {fusion!r}")
+        self.fusion = fusion
+        if fusion == "adaptive":
+            bad = sorted(k for k in (*options, *(k for o in (modality_options or {}).values() for k in o))
+                         if k in _PAPER_ONLY)
+            if bad or feedback:
+                raise ValueError(f"options {bad or ['feedback']} belong to the paper's rule; the adaptive rule "
+                                 "has its own gate, search and template care")
+            options = {**options, "gate": False}
+        elif adaptive is not None or levels is not None:
+            raise ValueError("adaptive= and levels= are options of fusion='adaptive'")
         if not isinstance(frames, Mapping) or not frames:
             raise ValueError("frames must be a non-empty mapping modality name -> first frame")
         shapes = {name: np.shape(f)[:2] for name, f in frames.items()}
@@ -430,10 +491,21 @@ class FusionTracker:
         self.w, self.h = t0.box_w, t0.box_h
         self.feedback = bool(feedback)
         self.frame_index = -1
+        self.rule = None
+        if fusion == "adaptive":
+            from vibrotrack.pipeline.fusion.adaptive import AdaptiveFusion, AdaptiveParameters
+
+            params = adaptive if isinstance(adaptive, AdaptiveParameters) else AdaptiveParameters(**(adaptive or {}))
+            if levels is None:
+                levels = [n for n in self.names if n != "visible" and np.ndim(frames[n]) == 2]
+            unknown = sorted(set(levels) - set(self.names))
+            if unknown:
+                raise ValueError(f"levels names {unknown}, which are not among the modalities {self.names}")
+            self.rule = AdaptiveFusion(self.trackers, [n in levels for n in self.names], params)
 
     @property
     def batchable(self):
-        return not self.feedback and all(t.batchable for t in self.trackers)
+        return self.rule is None and not self.feedback and all(t.batchable for t in self.trackers)
 
     def _frames(self, frames):
         missing = [n for n in self.names if n not in frames]
@@ -451,8 +523,24 @@ class FusionTracker:
                 t.set_position(x, y)
         return FusionStep(self.frame_index, np.array([x, y, self.w, self.h], dtype=np.float64), weights, steps)
 
+    def _adaptive_step(self, result):
+        per, weights, expl = result
+        steps = []
+        for (info, terms), t in zip(per, self.trackers):
+            terms = {**terms, "confidence": float(np.prod([terms[k] for k in terms])), "z": info["z"],
+                     "snr_db": info["snr_db"], "innovation": info["innovation"]}
+            px, py, ps = info["peak"]
+            steps.append(ModalityStep(t.name, info["x"], info["y"], t.box_w, t.box_h, info["score"], info["std"],
+                                      px, py, ps, not info["measured"], terms))
+        box = self.rule.box() if self.frame_index > 0 else \
+            np.array([*self.trackers[0].box_full[:2], self.w, self.h], dtype=np.float64)
+        return FusionStep(self.frame_index, box, np.asarray(weights, np.float64), steps, expl["prediction"], expl)
+
     def start(self, frames):
         """Frame 0: the initial box (weights from the surfaces measured there)."""
+        if self.rule is not None:
+            self.frame_index = 0
+            return self._adaptive_step(self.rule.start(self._frames(frames)))
         steps = [t.start(f) for t, f in zip(self.trackers, self._frames(frames))]
         weights = fusion_weights([s.std for s in steps], [s.score for s in steps])
         self.frame_index = 0
@@ -462,6 +550,9 @@ class FusionTracker:
 
     def step(self, frames):
         """Track one frame (mapping name -> frame); returns its :class:`FusionStep`."""
+        if self.rule is not None:
+            self.frame_index += 1
+            return self._adaptive_step(self.rule.step(self._frames(frames)))
         return self._fuse([t.step(f) for t, f in zip(self.trackers, self._frames(frames))])
 
     def step_batch(self, frames):

@@ -1,0 +1,552 @@
+"""The adaptive fusion rule: confidence-aware weights, a motion prior, loss recovery, template care and scale.
+
+The paper's rule (docs/method.md §2.4) weights each modality by ``sigma_i * S_i``. Those numbers are
+not comparable across modalities (a textured template gives sharp NCC peaks, an acoustic lobe a
+smooth surface), say nothing about whether an acoustic map holds a source at all, and cannot tell the
+target from a look-alike or a second source. This rule asks, per modality and frame, five questions,
+each answered by a term in ``[0, 1]`` (:class:`AdaptiveParameters` documents the constants):
+
+``level`` (level maps only: acoustic power, vibration amplitude)
+    Does the map hold a source at the candidate? The contrast ``10 log10(box mean / map median)``
+    (dB) is mapped linearly from :attr:`~AdaptiveParameters.empty_contrast_db` (what a map without a
+    source shows: 0) to the contrast this modality had while it agreed with the track (1). Silence
+    gives 0. Appearance modalities (the visible video) have no level: the term is 1.
+``sharpness``
+    How far the candidate stands above its surface, ``z = (s - mean) / std``, relative to the ``z``
+    this modality had while it agreed with the track (its own history: a smooth acoustic surface is
+    not penalised for being smooth).
+``ambiguity``
+    Is there a second, distinct place (farther than half the box diagonal) about as good, given the
+    motion prior? With ``r`` the ratio of the best competitor's ``z * motion`` to the candidate's,
+    ``(1 - r) / (1 - rival_ratio)`` clipped to [0, 1]. Two sources or a look-alike near the
+    prediction lower it.
+``motion``
+    Agreement with the motion model's prediction: ``exp(-d^2 / 2)`` with ``d^2`` the squared
+    Mahalanobis distance of the innovation; a candidate outside the gate (``d^2 >`` the chi-square
+    radius of :attr:`~AdaptiveParameters.gate_probability`) is no measurement at all.
+``reliability``
+    How often, lately, this modality's measurement agreed with the fused estimate (an exponential
+    average over :attr:`~AdaptiveParameters.reliability_memory_s`).
+
+Each modality offers :attr:`~AdaptiveParameters.candidates` local maxima of its surface (appearance:
+the NCC surface of its template; level maps: the mean level in the box at every position, since any
+lobe matches a lobe template, and the map's offset from the box, learnt at the first frame and
+while it agrees, is subtracted: a source below a face's centre, or a miscalibrated array);
+the one with the highest ``z * motion`` inside the gate is its measurement, with confidence
+``c_i`` = the product of the five terms. The weights are those of an inverse-variance mean scaled by
+confidence, ``w_i = (c_i / v_i) / sum_j (c_j / v_j)``, where ``v_i`` is the modality's measurement
+scatter (pixels^2) learnt from its distance to the fused estimate while it agreed (a coarse or
+miscalibrated acoustic map counts less than a sharp video peak at the same confidence); equal
+weights, and no measurement, where every ``c_i`` is 0. Modalities whose measurements lie farther apart than half the
+box diagonal are not averaged: the most confident one decides and the others count as disagreeing.
+The fused measurement updates a constant-velocity Kalman filter (:mod:`.motion`) with the variance
+of an information-weighted mean, ``1 / sum_i (c_i / v_i)``; the filter's posterior is the estimate
+(a confident measurement moves it almost all the way, a doubtful one little). With no measurement the
+filter coasts on its prediction (the velocity decays), its uncertainty grows, and with it the gate:
+a track lost for long is re-acquired from the whole surface once a candidate is confident again
+(:attr:`~AdaptiveParameters.reacquire_confidence`), as is one without a confident measurement for
+:attr:`~AdaptiveParameters.reacquire_after_s`. Every modality searches around the fused
+prediction, never around its own previous peak, so a modality that strayed is re-seeded from the
+fused estimate at the next frame.
+
+Template care: the first template is kept as an anchor. An appearance modality's running template
+is updated (rate :attr:`~AdaptiveParameters.template_rate`) only on frames where that modality
+agreed with the fused estimate with confidence >= :attr:`~AdaptiveParameters.update_confidence` and
+no competitor close; the template matched is the blend ``a * anchor + (1 - a) * running``
+(:attr:`~AdaptiveParameters.anchor_weight`), so it cannot drift onto a distractor.
+
+Scale: on confident frames the appearance modality's template is matched, resized by
+``1 / (1 + step), 1, 1 + step``, in a small region around the fused box; the box grows or shrinks
+by one step where a resized template fits better.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from vibrotrack.pipeline.fusion.motion import ConstantVelocity, chi2_gate
+
+__all__ = ["AdaptiveParameters", "AdaptiveFusion", "TERMS", "weight_terms", "surface_peaks"]
+
+#: The confidence terms every adaptive :class:`~.trackers.ModalityStep` carries in ``terms``
+#: (their product is ``confidence``), in the order a weights figure lists them.
+TERMS = ("level", "sharpness", "ambiguity", "motion", "reliability")
+
+
+@dataclass(frozen=True)
+class AdaptiveParameters:
+    """Constants of the adaptive rule; each has a physical meaning, none is fitted to a scene.
+
+    Attributes
+    ----------
+    fps : float
+        Video frame rate (frames/s): turns the times below into frames.
+    acceleration : float
+        Standard deviation of the target's acceleration in the image, in frame diagonals per
+        second^2 (the motion model's process noise). 1: within a second the target's image may
+        change its speed by about the frame's diagonal per second (a walking person near the camera,
+        a manoeuvring drone, a vehicle crossing the view).
+    max_speed : float
+        Standard deviation of the target's unknown initial speed, in frame diagonals per second
+        (0.5: half the view in a second).
+    velocity_memory_s : float
+        While no modality sees the target, its velocity decays with this time constant (seconds):
+        a moving target keeps moving behind an occluder for a while, not for ever.
+    gate_probability : float
+        Share of true measurements the innovation gate keeps (0.99: a 3-sigma-like gate).
+    candidates : int
+        Local maxima taken from each correlation surface (the target and up to ``candidates - 1``
+        competitors).
+    rival_ratio : float
+        A competitor that stands at most this fraction as high above its surface (``z`` times its
+        motion likelihood) as the candidate does not make the candidate ambiguous; one as high makes
+        it fully ambiguous (linear in between).
+    empty_contrast_db : float
+        Contrast (dB, box mean over map median) of a level map that holds no source at the box:
+        incoherent sensor noise and diffuse reverberation leave a map within a few dB of its median.
+    reference_memory_s : float
+        Memory (seconds) of a modality's typical contrast and peak height while it agrees with the
+        track (the 1-points of the ``level`` and ``sharpness`` terms).
+    reliability_memory_s : float
+        Memory (seconds) of a modality's agreement record.
+    reacquire_confidence : float
+        Confidence (level x sharpness x ambiguity, the motion prior left out) a candidate needs to
+        re-acquire a lost track.
+    reacquire_after_s : float
+        A track without any accepted measurement for this long (seconds), or whose position
+        uncertainty exceeds the box diagonal, is lost: it is re-acquired from the whole surface.
+    update_confidence : float
+        Confidence (without the reliability term) an appearance modality needs for a template update.
+    template_rate : float
+        Share of the patch blended into the running template at an update.
+    anchor_weight : float
+        Share of the first template in the template matched.
+    scale_step : float
+        Relative box-size step tried per frame (0.05: +-5 %); 0 disables scale estimation.
+    min_measurement_std : float
+        Floor on a modality's measurement scatter (pixels): positions are integers on the matching
+        grid, refined to sub-pixel; below this they are not believed.
+    """
+
+    fps: float = 25.0
+    acceleration: float = 1.0
+    max_speed: float = 0.5
+    velocity_memory_s: float = 1.5
+    gate_probability: float = 0.99
+    candidates: int = 3
+    rival_ratio: float = 0.5
+    empty_contrast_db: float = 3.0
+    reference_memory_s: float = 2.0
+    reliability_memory_s: float = 1.0
+    reacquire_confidence: float = 0.5
+    reacquire_after_s: float = 0.25
+    update_confidence: float = 0.5
+    template_rate: float = 0.1
+    anchor_weight: float = 0.5
+    scale_step: float = 0.05
+    min_measurement_std: float = 0.5
+
+    def __post_init__(self):
+        positive = ("fps", "acceleration", "max_speed", "velocity_memory_s", "reacquire_after_s", "reference_memory_s", "reliability_memory_s",
+                    "min_measurement_std")
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ValueError(f"adaptive parameter {f.name} must be a finite number; got {v!r}")
+            if f.name in positive and v <= 0:
+                raise ValueError(f"adaptive parameter {f.name} must be > 0; got {v!r}")
+        if not 0.0 <= self.rival_ratio < 1.0:
+            raise ValueError(f"adaptive parameter rival_ratio must be in [0, 1); got {self.rival_ratio!r}")
+        for name in ("reacquire_confidence", "update_confidence", "template_rate", "anchor_weight"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise ValueError(f"adaptive parameter {name} must be in [0, 1]; got {getattr(self, name)!r}")
+        if int(self.candidates) != self.candidates or self.candidates < 1:
+            raise ValueError(f"adaptive parameter candidates must be an integer >= 1; got {self.candidates!r}")
+        if not 0.0 <= self.scale_step < 0.5:
+            raise ValueError(f"adaptive parameter scale_step must be in [0, 0.5); got {self.scale_step!r}")
+        chi2_gate(self.gate_probability)
+
+    def rate(self, memory_s):
+        """Per-frame exponential-average rate of a memory in seconds."""
+        return 1.0 - math.exp(-1.0 / (self.fps * memory_s))
+
+
+def surface_peaks(surface, k, rx, ry, first=None):
+    """Up to ``k`` local maxima of a correlation surface, best first, at least ``rx, ry`` apart.
+
+    Parameters
+    ----------
+    surface : ndarray ``(sh, sw)`` float32
+    k : int
+    rx, ry : int
+        Half sizes of the window suppressed around a taken peak (Chebyshev).
+    first : (x, y, value), optional
+        The global maximum, when already known.
+
+    Returns
+    -------
+    list of (x, y, value)
+        Integer positions in the surface's grid. A maximum of the remaining surface that is not a
+        local maximum of the whole surface (the flank of a suppressed lobe) is skipped.
+    """
+    sh, sw = surface.shape
+    if first is None:
+        i = int(np.argmax(surface))
+        first = (i % sw, i // sw, float(surface.flat[i]))
+    out = [(int(first[0]), int(first[1]), float(first[2]))]
+    if k <= 1:
+        return out
+    rest = surface.copy()
+    x, y = out[0][:2]
+    rest[max(y - ry, 0):y + ry + 1, max(x - rx, 0):x + rx + 1] = -np.inf
+    for _ in range(4 * k):
+        if len(out) >= k:
+            break
+        i = int(np.argmax(rest))
+        y, x = divmod(i, sw)
+        v = float(rest[y, x])
+        if not math.isfinite(v):
+            break
+        nb = surface[max(y - 1, 0):y + 2, max(x - 1, 0):x + 2]
+        if v >= float(nb.max()):
+            out.append((x, y, v))
+            rest[max(y - ry, 0):y + ry + 1, max(x - rx, 0):x + rx + 1] = -np.inf
+        else:
+            rest[y, x] = -np.inf
+    return out
+
+
+def _half_width(surface, x, y, floor):
+    """Mean half width (surface pixels) at which the peak at ``(x, y)`` falls halfway to ``floor``."""
+    half = floor + 0.5 * (float(surface[y, x]) - floor)
+    sh, sw = surface.shape
+    widths = []
+    for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        k, cx, cy = 0, x, y
+        while 0 <= cx + dx < sw and 0 <= cy + dy < sh and surface[cy + dy, cx + dx] > half:
+            cx, cy, k = cx + dx, cy + dy, k + 1
+        widths.append(k + 0.5)
+    return float(np.mean(widths))
+
+
+def _subpixel(surface, x, y):
+    """Parabolic refinement of an integer peak ``(x, y)``; offsets within +-0.5."""
+    sh, sw = surface.shape
+
+    def off(a, b, c):
+        den = a - 2.0 * b + c
+        return 0.0 if den >= 0 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+    dx = off(float(surface[y, x - 1]), float(surface[y, x]), float(surface[y, x + 1])) if 0 < x < sw - 1 else 0.0
+    dy = off(float(surface[y - 1, x]), float(surface[y, x]), float(surface[y + 1, x])) if 0 < y < sh - 1 else 0.0
+    return x + dx, y + dy
+
+
+class _Modality:
+    """Per-modality state of the adaptive rule."""
+
+    def __init__(self, tracker, level, params, diag):
+        self.tracker = tracker
+        self.level = bool(level)
+        self.anchor = tracker.template.astype(np.float32)
+        self.running = self.anchor.copy()
+        self.reliability = 1.0
+        # measurement scatter (pixels^2): a prior from the first frame's peak width, learnt while agreeing
+        self.variance = max((0.1 * diag) ** 2, params.min_measurement_std ** 2)
+        self.z_ref = None
+        self.snr_ref = None
+        self.bias = np.zeros(2)  # level maps: where the map's peak lies relative to the box (pixels)
+
+
+class AdaptiveFusion:
+    """The adaptive rule over prepared per-modality template trackers (see the module docstring).
+
+    Parameters
+    ----------
+    trackers : list of TemplateTracker
+        One per modality, started on the first frames (their templates are the anchors).
+    level : list of bool
+        Whether each modality is a level map (power, amplitude: larger = more source).
+    params : AdaptiveParameters
+    """
+
+    def __init__(self, trackers, level, params):
+        self.params = params
+        t0 = trackers[0]
+        self.w0, self.h0 = t0.box_w, t0.box_h
+        self.diag = math.hypot(self.w0, self.h0)
+        self.frame_shape = t0.frame_shape[:2]
+        self.mods = [_Modality(t, lv, params, self.diag) for t, lv in zip(trackers, level)]
+        self.gate2 = chi2_gate(params.gate_probability)
+        frame_diag = math.hypot(*self.frame_shape)
+        acc = params.acceleration * frame_diag / params.fps ** 2  # pixels per frame^2
+        self.motion = ConstantVelocity(*t0.box_full[:2], acceleration=acc,
+                                       velocity_std=params.max_speed * frame_diag / params.fps,
+                                       velocity_decay=math.exp(-1.0 / (params.fps * params.velocity_memory_s)),
+                                       position_std=params.min_measurement_std,
+                                       max_std=float(max(self.frame_shape)))
+        self.scale = 1.0
+        self.position = self.motion.position
+        self.unmeasured = 0  # frames since the last accepted measurement
+        self.ref_rate = params.rate(params.reference_memory_s)
+        self.rel_rate = params.rate(params.reliability_memory_s)
+
+    # ------------------------------------------------------------ measurements
+    @staticmethod
+    def _level_contrast(a, box_mean):
+        """Contrast (dB) of a box's mean level over the map's median; None if the map has no positive
+        median (not a power-like map)."""
+        med = float(np.median(a[::4, ::4]))
+        if not med > 0:
+            return None
+        return 10.0 * math.log10(max(float(box_mean), 1e-30) / med)
+
+    def _surface(self, m, frame):
+        """``(work, surface, first peak (x, y, value), mean, std, grid scale, half window (rx, ry))``.
+
+        Appearance modalities: the NCC surface of the template. Level maps: the mean level in the
+        box at every top-left position (input grid): an acoustic lobe's identity is where its power
+        is, not its shape, which any lobe matches.
+        """
+        tr = m.tracker
+        if m.level:
+            import cv2
+
+            a = np.ascontiguousarray(frame if frame.ndim == 2 else frame.mean(axis=2), dtype=np.float32)
+            H, W = a.shape
+            surface = cv2.boxFilter(a, -1, (self.w0, self.h0), anchor=(0, 0), normalize=True,
+                                    borderType=cv2.BORDER_REPLICATE)[:H - self.h0 + 1, :W - self.w0 + 1]
+            i = int(np.argmax(surface))
+            y, x = divmod(i, surface.shape[1])
+            first = (x, y, float(surface[y, x]))
+            rx, ry = max(int(math.ceil(self.w0 / 2)), 1), max(int(math.ceil(self.h0 / 2)), 1)
+            return a, surface, first, float(surface.mean()), float(surface.std()), 1.0, (rx, ry)
+        work, surface, st = tr.match(frame)
+        rx, ry = max(int(math.ceil(tr.w / 2)), 1), max(int(math.ceil(tr.h / 2)), 1)
+        return work, surface, (st.x, st.y, st.max), float(st.mean), float(st.std), tr.scale, (rx, ry)
+
+    def _measure(self, m, frame, lost):
+        """One modality's candidates -> its measurement and confidence terms."""
+        p = self.params
+        work, surface, first, mean, std, s, (rx, ry) = self._surface(m, frame)
+        peaks = surface_peaks(surface, p.candidates, rx, ry, first=first)
+        pos = np.array([_subpixel(surface, px, py) for px, py, _ in peaks], np.float64) / s - m.bias
+        zs = np.array([(v - mean) / std if std > 0 else 0.0 for _, _, v in peaks])
+        d2 = self.motion.mahalanobis2(pos, m.variance)
+        g = np.exp(-0.5 * np.minimum(d2, 50.0))
+        if lost:  # the whole surface; the prior only breaks ties, and every distinct rival counts
+            inside = np.ones(len(peaks), bool)
+            merit = np.clip(zs, 0, None) * (1.0 + 1e-6 * g)
+            g_rival = np.ones(len(peaks))
+        else:
+            inside = d2 <= self.gate2
+            merit = np.where(inside, np.clip(zs, 0, None) * g, -1.0)
+            g_rival = g
+        c = int(np.argmax(merit))
+        terms = dict.fromkeys(TERMS, 0.0)
+        info = {"x": float(pos[c, 0]), "y": float(pos[c, 1]), "score": float(peaks[c][2]), "std": std,
+                "peak": (float(pos[0, 0]), float(pos[0, 1]), float(peaks[0][2])), "z": float(zs[c]),
+                "innovation": float(d2[c]), "snr_db": float("nan"), "measured": bool(merit[c] > 0)}
+        if not info["measured"]:
+            return info, terms, work
+        if m.level:
+            snr = self._level_contrast(work, peaks[c][2])
+            if snr is None:
+                terms["level"] = 1.0
+            else:
+                info["snr_db"] = snr
+                ref = max(m.snr_ref if m.snr_ref is not None else snr, p.empty_contrast_db + 1.0)
+                terms["level"] = float(np.clip((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db), 0, 1))
+        else:
+            terms["level"] = 1.0
+        zref = m.z_ref if m.z_ref is not None else max(zs[c], 1e-6)
+        terms["sharpness"] = float(np.clip(zs[c] / zref, 0, 1)) if zref > 0 else 0.0
+        far = np.hypot(*(pos - pos[c]).T) > 0.5 * self.diag
+        rival = float(np.max(np.where(far & inside, np.clip(zs, 0, None) * g_rival, 0.0)))
+        r = rival / (np.clip(zs[c], 0, None) * g_rival[c])
+        terms["ambiguity"] = float(np.clip((1.0 - r) / (1.0 - p.rival_ratio), 0, 1))
+        terms["motion"] = float(g[c])
+        terms["reliability"] = float(m.reliability)
+        return info, terms, work
+
+    # ------------------------------------------------------------ template and scale
+    def _patch(self, work, m, x, y, scale):
+        """The box at input top-left ``(x, y)`` (template size times ``scale``, same centre), cut from the
+        matching-grid frame and resized to the template's size; None where it leaves the frame."""
+        import cv2
+
+        tr = m.tracker
+        s = tr.scale
+        cx, cy = (x + self.w0 / 2) * s, (y + self.h0 / 2) * s
+        w, h = tr.w * scale, tr.h * scale
+        x0, y0 = int(round(cx - w / 2)), int(round(cy - h / 2))
+        x1, y1 = x0 + max(int(round(w)), 2), y0 + max(int(round(h)), 2)
+        H, W = work.shape[:2]
+        if x0 < 0 or y0 < 0 or x1 > W or y1 > H:
+            return None
+        patch = work[y0:y1, x0:x1].astype(np.float32)
+        if patch.shape[:2] != (tr.h, tr.w):
+            patch = cv2.resize(patch, (tr.w, tr.h), interpolation=cv2.INTER_AREA)
+        return patch
+
+    def _update_template(self, work, m, x, y):
+        p = self.params
+        patch = self._patch(work, m, x, y, self.scale)
+        if patch is None:
+            return
+        m.running = (1 - p.template_rate) * m.running + p.template_rate * patch
+        mix = p.anchor_weight * m.anchor + (1 - p.anchor_weight) * m.running
+        dt = m.tracker.template.dtype
+        m.tracker.replace_template(mix.astype(np.float32) if dt == np.float32 else np.round(mix).astype(dt))
+
+    def _update_scale(self, work, m, x, y):
+        """One step of the box size: the best of three resized templates around the fused box."""
+        import cv2
+
+        step = self.params.scale_step
+        tr = m.tracker
+        tpl = tr.template.astype(np.float32)
+        s = tr.scale
+        cx, cy = (x + self.w0 / 2) * s, (y + self.h0 / 2) * s
+        H, W = work.shape[:2]
+        best, best_f = None, 1.0
+        for f in (1.0 / (1.0 + step), 1.0, 1.0 + step):
+            k = self.scale * f
+            w, h = max(int(round(tr.w * k)), 2), max(int(round(tr.h * k)), 2)
+            mx, my = max(2, int(0.15 * w)), max(2, int(0.15 * h))
+            x0, y0 = int(round(cx - w / 2)) - mx, int(round(cy - h / 2)) - my
+            x1, y1 = x0 + w + 2 * mx, y0 + h + 2 * my
+            if x0 < 0 or y0 < 0 or x1 > W or y1 > H or not 0.5 <= k <= 2.0:
+                continue
+            roi = work[y0:y1, x0:x1].astype(np.float32)
+            t = cv2.resize(tpl, (w, h), interpolation=cv2.INTER_LINEAR if k > 1 else cv2.INTER_AREA)
+            v = float(cv2.matchTemplate(roi, t, cv2.TM_CCOEFF_NORMED).max())
+            if best is None or v > best + 1e-3 * (f == 1.0):
+                best, best_f = v, f
+        self.scale *= best_f
+
+    # ------------------------------------------------------------ one frame
+    def start(self, frames):
+        """Frame 0: reference contrasts and peak heights of every modality at the initial box."""
+        x0, y0 = self.motion.position
+        out = []
+        for m, f in zip(self.mods, frames):
+            work, surface, first, mean, std, s, (rx, ry) = self._surface(m, f)
+            bx, by = int(round(x0 * s)), int(round(y0 * s))
+            snr = None
+            if m.level:
+                # the lobe's peak nearest the box: where this map puts the target (its offset from the
+                # box is the map's bias, e.g. a mouth below a face's centre, or a calibration error)
+                peaks = surface_peaks(surface, self.params.candidates, rx, ry, first=first)
+                near = [q for q in peaks if math.hypot(q[0] - bx, q[1] - by) <= 0.5 * self.diag]
+                if near:
+                    q = max(near, key=lambda q: q[2])
+                    m.bias = np.array(_subpixel(surface, q[0], q[1])) - (bx, by)
+                    bx, by = q[0], q[1]
+                snr = self._level_contrast(work, surface[by, bx])
+            v = float(surface[by, bx])
+            m.z_ref = (v - mean) / std if std > 0 else 0.0
+            # prior scatter of this modality's positions: a quarter of its peak's half width, squared
+            # (a sharp NCC peak locates to a pixel, a broad acoustic lobe to a fraction of its width)
+            hw = _half_width(surface, bx, by, mean) / s
+            m.variance = max((0.25 * hw) ** 2, self.params.min_measurement_std ** 2)
+            m.snr_ref = snr
+            terms = dict.fromkeys(TERMS, 1.0)
+            if snr is not None:
+                terms["level"] = float(np.clip((snr - self.params.empty_contrast_db) /
+                                               max(snr - self.params.empty_contrast_db, 1.0), 0, 1))
+            info = {"x": float(x0), "y": float(y0), "score": v, "std": std,
+                    "peak": (first[0] / s, first[1] / s, float(first[2])), "z": m.z_ref,
+                    "innovation": 0.0, "snr_db": float("nan") if snr is None else snr, "measured": True}
+            out.append((info, terms))
+        n = len(self.mods)
+        return out, np.full(n, 1.0 / n), {"mode": "initial", "prediction": (float(x0), float(y0)),
+                                          "position_std": 0.0, "scale": 1.0}
+
+    def step(self, frames):
+        """Track one frame; returns ``(per-modality (info, terms), weights (N,), explanation)``."""
+        p = self.params
+        pred = self.motion.predict()
+        pstd = float(math.sqrt(max(np.trace(self.motion.position_cov) / 2, 0.0)))
+        lost = pstd > self.diag or self.unmeasured >= p.reacquire_after_s * p.fps
+        res = [self._measure(m, f, lost) for m, f in zip(self.mods, frames)]
+        conf = np.array([float(np.prod([t[k] for k in TERMS])) for _, t, _ in res])
+        if lost:  # re-acquisition: only a confident candidate, the reliability record aside
+            own = np.array([float(np.prod([t[k] for k in TERMS if k not in ("reliability", "motion")]))
+                            for _, t, _ in res])
+            conf = np.where(own >= p.reacquire_confidence, own, 0.0)
+        mode = "fused"
+        pos = np.array([[i["x"], i["y"]] for i, _, _ in res])
+        live = np.flatnonzero(conf > 0)
+        if len(live) > 1:
+            spread = max(math.hypot(*(pos[a] - pos[b])) for a in live for b in live)
+            if spread > 0.5 * self.diag:
+                keep = live[np.argmax(conf[live])]
+                conf = np.where(np.arange(len(conf)) == keep, conf, 0.0)
+                mode = "winner"
+        precision = conf / np.array([m.variance for m in self.mods])
+        total = float(precision.sum())
+        n = len(self.mods)
+        if total > 0:
+            w = precision / total
+            z = w @ pos
+            var = 1.0 / total
+            if lost:
+                est = self.motion.reset(z[0], z[1], math.sqrt(var))
+                mode = "reacquired"
+            else:
+                est = self.motion.update(z, var)
+            confident = conf.max() >= p.reacquire_confidence
+            self.unmeasured = 0 if confident else self.unmeasured + 1
+        else:
+            w = np.full(n, 1.0 / n)
+            mode = "coast"
+            est = pred
+            self.unmeasured += 1
+        est = np.asarray(est, np.float64)
+        self.position = est
+        for (info, terms, work), m, c in zip(res, self.mods, conf):
+            if not info["measured"] or terms["level"] < 0.1 or terms["sharpness"] < 0.1:
+                continue  # silence or no peak: no claim, no verdict on reliability
+            err = math.hypot(info["x"] - est[0], info["y"] - est[1])
+            agree = err < 0.5 * self.diag
+            m.reliability += self.rel_rate * (float(agree) - m.reliability)
+            if agree and c > 0:
+                m.variance += self.ref_rate * (max(err ** 2, p.min_measurement_std ** 2) - m.variance)
+                m.z_ref += self.ref_rate * (info["z"] - m.z_ref)
+                if m.level:
+                    m.bias += self.ref_rate * (np.array([info["x"], info["y"]]) - est)
+                if m.level and not math.isnan(info["snr_db"]) and m.snr_ref is not None:
+                    m.snr_ref += self.ref_rate * (info["snr_db"] - m.snr_ref)
+                own = terms["level"] * terms["sharpness"] * terms["ambiguity"] * terms["motion"]
+                if not m.level and own >= p.update_confidence and terms["ambiguity"] >= 0.5:
+                    if p.scale_step > 0:
+                        self._update_scale(work, m, est[0], est[1])
+                    if p.template_rate > 0:
+                        self._update_template(work, m, est[0], est[1])
+        expl = {"mode": mode, "prediction": (float(pred[0]), float(pred[1])), "position_std": pstd,
+                "scale": float(self.scale)}
+        return [(i, t) for i, t, _ in res], w, expl
+
+    def box(self):
+        """The current box ``(x, y, w, h)``: the motion model's posterior position (the prediction while
+        coasting), the box size times the scale (about the same centre)."""
+        x, y = self.position
+        w, h = self.w0 * self.scale, self.h0 * self.scale
+        return np.array([x + (self.w0 - w) / 2, y + (self.h0 - h) / 2, w, h], np.float64)
+
+
+def weight_terms(steps):
+    """Every adaptive step's confidence terms, for a weights figure: name -> ``(T, len(TERMS))``.
+
+    Parameters
+    ----------
+    steps : list of FusionStep
+        Steps of a ``FusionTracker(fusion="adaptive")``.
+    """
+    names = [m.name for m in steps[0].modalities]
+    return {nm: np.array([[s.modalities[j].terms[k] for k in TERMS] for s in steps], np.float64)
+            for j, nm in enumerate(names)}

@@ -1,0 +1,252 @@
+"""The adaptive fusion rule (pipeline/fusion/adaptive.py), its motion model and the stress sequences.
+
+Scenes are small NumPy streams (a textured target on faint noise, a Gaussian blob of sound power)
+or stress sequences of pipeline/synth/stress.py with Gaussian-lobe maps (``maps="psf"``), so that
+each test runs in a second or two.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from vibrotrack.pipeline.fusion.adaptive import TERMS, AdaptiveParameters, surface_peaks, weight_terms
+from vibrotrack.pipeline.fusion.metrics import box_metrics
+from vibrotrack.pipeline.fusion.motion import ConstantVelocity, chi2_gate
+from vibrotrack.kernels import reference
+from vibrotrack.pipeline.fusion.trackers import FusionTracker
+
+#: The OpenCV twin: these tests check the rule, not the correlation kernel (tests/test_ncc.py does).
+MATCHER = reference.TemplateMatcher
+
+H, W, BW, BH = 60, 80, 10, 8
+
+
+def _streams(T=16, seed=0, silent=(), occluded=(), second=(), speed=(2.0, 0.5)):
+    """Visible ``(T, H, W, 3)``, acoustic ``(T, H, W)`` float32, truth ``(T, 4)``.
+
+    ``silent``: frames with no target sound (noise only); ``occluded``: frames where a flat patch
+    hides the target; ``second``: frames with a louder source far away.
+    """
+    r = np.random.default_rng(seed)
+    tex = r.integers(60, 255, (BH, BW, 3)).astype(np.uint8)
+    vis = r.integers(0, 25, (T, H, W, 3)).astype(np.uint8)
+    ac = (0.02 * r.random((T, H, W))).astype(np.float32)
+    yy, xx = np.mgrid[:H, :W]
+    truth = []
+    for t in range(T):
+        x, y = 8 + speed[0] * t, 20 + speed[1] * t
+        xi, yi = int(round(x)), int(round(y))
+        truth.append((xi, yi, BW, BH))
+        vis[t, yi:yi + BH, xi:xi + BW] = 120 if t in occluded else tex
+        if t not in silent:
+            ac[t] += np.exp(-((xx - xi - BW / 2) ** 2 + (yy - yi - BH / 2) ** 2) / (2 * 3.0 ** 2))
+        if t in second:
+            ac[t] += 3.0 * np.exp(-((xx - 70) ** 2 + (yy - 50) ** 2) / (2 * 3.0 ** 2))
+    return {"visible": vis, "acoustic": ac}, np.array(truth, np.float64)
+
+
+def _run(tracker, streams):
+    T = len(next(iter(streams.values())))
+    steps = [tracker.start({k: v[0] for k, v in streams.items()})]
+    steps += [tracker.step({k: v[t] for k, v in streams.items()}) for t in range(1, T)]
+    return steps, np.stack([s.box for s in steps])
+
+
+def _adaptive(streams, truth, **kw):
+    return FusionTracker({k: v[0] for k, v in streams.items()}, truth[0], fusion="adaptive", matcher=MATCHER, **kw)
+
+
+def _err(boxes, truth):
+    return np.hypot(*(boxes[:, :2] - truth[:, :2]).T)
+
+
+# --------------------------------------------------------------------------- motion model
+def test_chi2_gate_two_dof():
+    assert chi2_gate(0.99) == pytest.approx(9.2103, abs=1e-4)
+    with pytest.raises(ValueError):
+        chi2_gate(1.0)
+
+
+def test_constant_velocity_learns_velocity_and_coasts_with_decay():
+    kf = ConstantVelocity(0, 0, acceleration=0.1, velocity_std=3.0, velocity_decay=0.5)
+    for t in range(1, 10):
+        kf.predict()
+        kf.update([2.0 * t, -1.0 * t], 0.25)
+    np.testing.assert_allclose(kf.state[2:], [2.0, -1.0], atol=0.1)
+    p1 = kf.predict()
+    np.testing.assert_allclose(p1, [20, -10], atol=0.3)
+    p2 = kf.predict()  # no measurement since the last prediction: the velocity halves from here on
+    np.testing.assert_allclose(p2 - p1, [2.0, -1.0], atol=0.1)
+    p3 = kf.predict()
+    np.testing.assert_allclose(p3 - p2, [1.0, -0.5], atol=0.1)
+    p2 = p3
+    near, far = kf.mahalanobis2([[p2[0], p2[1]], [p2[0] + 30, p2[1]]], 0.25)
+    assert near == pytest.approx(0.0, abs=1e-9) and far > chi2_gate(0.99)
+
+
+# --------------------------------------------------------------------------- candidates
+def test_surface_peaks_finds_two_lobes_and_skips_flanks():
+    yy, xx = np.mgrid[:40, :50]
+    s = (np.exp(-((xx - 10) ** 2 + (yy - 12) ** 2) / 20.0) + 0.7 * np.exp(-((xx - 38) ** 2 + (yy - 30) ** 2) / 20.0))
+    s = s.astype(np.float32)
+    peaks = surface_peaks(s, 3, 3, 3)
+    assert [(x, y) for x, y, _ in peaks[:2]] == [(10, 12), (38, 30)]
+    assert len(peaks) == 2  # nothing else is a local maximum: the lobes' flanks are not candidates
+
+
+# --------------------------------------------------------------------------- properties
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_weights_in_unit_interval_sum_to_one(seed):
+    streams, truth = _streams(seed=seed, silent=range(5, 9), occluded=range(9, 12), second=range(6, 8))
+    steps, _ = _run(_adaptive(streams, truth), streams)
+    w = np.stack([s.weights for s in steps])
+    assert np.isfinite(w).all() and ((w >= 0) & (w <= 1)).all()
+    np.testing.assert_allclose(w.sum(axis=1), 1.0, atol=1e-12)
+    for s in steps:
+        for m in s.modalities:
+            assert set(TERMS) <= set(m.terms)
+            assert all(0.0 <= m.terms[k] <= 1.0 for k in TERMS)
+            assert m.terms["confidence"] == pytest.approx(np.prod([m.terms[k] for k in TERMS]))
+
+
+def test_silence_gives_acoustic_weight_zero():
+    silent = range(6, 12)
+    streams, truth = _streams(silent=silent)
+    steps, boxes = _run(_adaptive(streams, truth), streams)
+    ac = np.array([s.weights[1] for s in steps])
+    level = np.array([s.modalities[1].terms["level"] for s in steps])
+    assert (ac[list(silent)] < 0.02).all(), ac
+    assert (level[list(silent)] < 0.05).all(), level
+    assert (ac[1:6] > 0.1).all()  # it counts while it sounds
+    assert _err(boxes, truth).max() <= 1.5
+
+
+def test_pure_noise_modality_is_ignored():
+    streams, truth = _streams(T=16)
+    r = np.random.default_rng(9)
+    streams["noise"] = r.random((16, H, W)).astype(np.float32)
+    steps, boxes = _run(_adaptive(streams, truth), streams)
+    w = np.stack([s.weights for s in steps])
+    assert w[1:, 2].mean() < 0.05, w[:, 2]
+    assert _err(boxes, truth).max() <= 1.5
+    ref_steps, ref_boxes = _run(_adaptive({k: streams[k] for k in ("visible", "acoustic")}, truth),
+                                {k: streams[k] for k in ("visible", "acoustic")})
+    assert np.abs(boxes - ref_boxes).max() <= 1.0
+
+
+def test_occlusion_and_silence_together_coast_on_the_motion_model():
+    gap = range(8, 12)
+    streams, truth = _streams(T=18, silent=gap, occluded=gap)
+    steps, boxes = _run(_adaptive(streams, truth), streams)
+    assert [steps[t].explanation["mode"] for t in gap] == ["coast"] * len(gap)
+    assert _err(boxes, truth)[list(gap)].max() <= 4.0  # carried on at the learnt velocity
+    assert _err(boxes, truth)[12:].max() <= 1.5
+    paper = FusionTracker({k: v[0] for k, v in streams.items()}, truth[0], fusion="paper", matcher=MATCHER)
+    assert _err(_run(paper, streams)[1], truth)[list(gap)].max() > 4.0
+
+
+def test_second_source_is_not_followed():
+    streams, truth = _streams(T=16, silent=range(6, 10), second=range(6, 10))
+    steps, boxes = _run(_adaptive(streams, truth), streams)
+    assert _err(boxes, truth).max() <= 1.5
+    assert all(steps[t].weights[1] < 0.02 for t in range(6, 10))
+
+
+def test_lost_track_is_reacquired_elsewhere():
+    T = 40
+    streams, truth = _streams(T=T, speed=(1.0, 0.0))
+    vis, ac = streams["visible"], streams["acoustic"]
+    r = np.random.default_rng(3)
+    tex = vis[0, 20:20 + BH, 8:8 + BW].copy()
+    # frames 10..29: the target is gone from both modalities; from 30 on it is back far away
+    for t in range(10, T):
+        vis[t] = r.integers(0, 25, (H, W, 3)).astype(np.uint8)
+        ac[t] = 0.02 * r.random((H, W))
+    yy, xx = np.mgrid[:H, :W]
+    for t in range(30, T):
+        vis[t, 44:44 + BH, 60:60 + BW] = tex
+        ac[t] += np.exp(-((xx - 65) ** 2 + (yy - 48) ** 2) / 18.0)
+        truth[t] = (60, 44, BW, BH)
+    steps, boxes = _run(_adaptive(streams, truth), streams)
+    modes = [s.explanation["mode"] for s in steps]
+    assert modes[12:28].count("coast") >= 12, modes  # nothing to measure: the track coasts
+    assert _err(boxes, truth)[-5:].max() <= 1.5, modes
+
+
+def test_template_stays_blended_with_the_anchor():
+    streams, truth = _streams(T=14)
+    fz = _adaptive(streams, truth, adaptive={"template_rate": 1.0, "anchor_weight": 0.5, "scale_step": 0})
+    anchor = fz.trackers[0].template.astype(np.float32).copy()
+    _run(fz, streams)
+    tpl = fz.trackers[0].template.astype(np.float32)
+    patch = streams["visible"][13, 20 + 6:20 + 6 + BH, 8 + 26:8 + 26 + BW].astype(np.float32)
+    # half anchor, half the last patch (the running template is replaced at rate 1)
+    np.testing.assert_allclose(tpl, np.round(0.5 * anchor + 0.5 * patch), atol=1.0)
+
+
+def test_paper_rule_has_no_terms_and_adaptive_rejects_paper_options():
+    streams, truth = _streams(T=3)
+    first = {k: v[0] for k, v in streams.items()}
+    s = FusionTracker(first, truth[0], fusion="paper").start(first)
+    assert s.prediction is None and s.explanation is None and s.modalities[0].terms is None
+    with pytest.raises(ValueError, match="paper's rule"):
+        FusionTracker(first, truth[0], fusion="adaptive", update="always")
+    with pytest.raises(ValueError, match="paper's rule"):
+        FusionTracker(first, truth[0], fusion="adaptive", feedback=True)
+    with pytest.raises(ValueError, match="fusion must be"):
+        FusionTracker(first, truth[0], fusion="mean")
+    with pytest.raises(ValueError, match="fusion='adaptive'"):
+        FusionTracker(first, truth[0], adaptive={"fps": 30})
+    with pytest.raises(ValueError, match="max_speed"):
+        AdaptiveParameters(max_speed=0)
+    steps, _ = _run(_adaptive(streams, truth), streams)
+    terms = weight_terms(steps)
+    assert set(terms) == {"visible", "acoustic"} and terms["visible"].shape == (3, len(TERMS))
+    assert steps[1].explanation["mode"] in ("fused", "winner") and len(steps[1].prediction) == 2
+
+
+def test_batch_is_the_same_as_steps_on_the_default_matcher():
+    streams, truth = _streams(T=8, silent=(4, 5))
+    first = {k: v[0] for k, v in streams.items()}
+    a_steps, a_boxes = _run(FusionTracker(first, truth[0], fusion="adaptive"), streams)
+    b = FusionTracker(first, truth[0], fusion="adaptive")
+    b.start({k: v[0] for k, v in streams.items()})
+    b_steps = b.step_batch({k: v[1:] for k, v in streams.items()})
+    np.testing.assert_array_equal(np.stack([s.box for s in b_steps]), a_boxes[1:])
+
+
+# --------------------------------------------------------------------------- stress conditions
+def _stress(condition, tmp_path, seed):
+    from vibrotrack.pipeline.fusion.evaluate import load_sequence
+    from vibrotrack.pipeline.synth.stress import make_stress_sequence
+
+    make_stress_sequence(condition, tmp_path / condition, seed=seed, size=(160, 120), duration=1.5, maps="psf")
+    return load_sequence(tmp_path / condition)
+
+
+@pytest.mark.parametrize("condition", ["pauses", "second-source", "crossing", "occlusion", "approach",
+                                       "calibration"])
+def test_stress_condition_adaptive_not_worse_than_best_modality(condition, tmp_path):
+    from vibrotrack.pipeline.fusion.evaluate import track_sequence
+
+    seq = _stress(condition, tmp_path, seed=1)
+    boxes, _ = track_sequence(seq, matcher=MATCHER)
+    m = {k: box_metrics(b, seq["truth"]) for k, b in boxes.items()}
+    best_f = max(m["visible"].mean_fmv, m["acoustic"].mean_fmv)
+    best_r = min(m["visible"].mean_rspev, m["acoustic"].mean_rspev)
+    summary = {k: (round(v.mean_fmv, 3), round(v.mean_rspev, 2)) for k, v in m.items()}
+    assert m["adaptive"].mean_fmv >= best_f - 0.02, summary
+    assert m["adaptive"].mean_rspev <= best_r + 2.0, summary
+
+
+def test_stress_sequences_are_deterministic_and_the_approach_grows(tmp_path):
+    from vibrotrack.pipeline.synth.stress import make_stress_sequence
+
+    a = make_stress_sequence("approach", tmp_path / "a", seed=3, size=(96, 72), duration=0.5, maps="psf")
+    b = make_stress_sequence("approach", tmp_path / "b", seed=3, size=(96, 72), duration=0.5, maps="psf")
+    for name in ("visible", "acoustic"):
+        np.testing.assert_array_equal(np.load(a["paths"][name]), np.load(b["paths"][name]))
+    gt = np.loadtxt(a["paths"]["groundtruth"], delimiter=",")
+    assert gt[-1, 2] / gt[0, 2] == pytest.approx(1.0 + 0.4 * (len(gt) - 1) / len(gt) * 0.5 / 0.5, rel=0.1)
+    assert math.isclose(a["meta"]["fps_visible"], 24.0)
