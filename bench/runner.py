@@ -37,7 +37,7 @@ from vibrotrack.bench.schema import schema_errors, validate
 from vibrotrack.bench.worker import NO_BACKEND
 
 #: suites listed first, in this order; any other module of the package with run_suite follows alphabetically
-SUITE_ORDER = ["vibration", "iir", "window", "correlation", "acoustic", "fusion"]
+SUITE_ORDER = ["vibration", "iir", "window", "correlation", "acoustic", "fusion", "batch"]
 #: where the package's modules lie (the source tree's bench/ in an editable install)
 BENCH_DIR = Path(bench_package.__file__).resolve().parent
 __all__ = ["BENCH_DIR", "SUITE_ORDER", "default_out", "discover_suites", "load_run", "merge_runs", "parse_archs",
@@ -56,9 +56,12 @@ def _suite_order(name):
     return (SUITE_ORDER.index(name) if name in SUITE_ORDER else len(SUITE_ORDER), name)
 
 
-def discover_suites():
+def discover_suites(opt_in=True):
     """Names of the suite modules of the package (``vibrotrack.bench.NAME`` defining ``run_suite``),
-    in report order. Found by their source, without importing them."""
+    in report order. Found by their source, without importing them.
+
+    ``opt_in=False`` leaves out the suites that run only when named (``RUNS_BY_DEFAULT = False``).
+    """
     found = []
     for info in pkgutil.iter_modules([str(BENCH_DIR)]):
         name = info.name
@@ -68,7 +71,9 @@ def discover_suites():
             text = (BENCH_DIR / f"{name}.py").read_text(encoding="utf-8", errors="replace")
         except OSError:
             continue
-        if re.search(r"^def run_suite\s*\(", text, re.M):
+        if not re.search(r"^def run_suite\s*\(", text, re.M):
+            continue
+        if opt_in or not re.search(r"^RUNS_BY_DEFAULT\s*=\s*False\b", text, re.M):
             found.append(name)
     return sorted(found, key=_suite_order)
 
@@ -184,7 +189,7 @@ def run(suites=None, archs=("cpu",), sizes=None, quick=False, out=None, variant_
     Parameters
     ----------
     suites : list of str, optional
-        Suite names (default: every suite of :func:`discover_suites`).
+        Suite names (default: every suite of :func:`discover_suites` but the opt-in ones).
     archs : list of str
     sizes : list of str, optional
         ``--sizes`` options (see :func:`parse_sizes`).
@@ -209,7 +214,7 @@ def run(suites=None, archs=("cpu",), sizes=None, quick=False, out=None, variant_
 
     available = discover_suites()
     if not suites:
-        suites = available
+        suites = discover_suites(opt_in=False)
     unknown = [s for s in suites if s not in available]
     if unknown:
         raise HarnessError(f"no suite {', '.join(map(repr, unknown))} in vibrotrack.bench; "

@@ -33,7 +33,7 @@ def move_max_twin(frames, n, state=None):
 
 OWN_SUITES = ["iir", "window"]
 #: the other areas' suites, each run on its own below (so that --durations shows what each costs)
-OTHER_SUITES = [s for s in runner.discover_suites() if s not in OWN_SUITES]
+OTHER_SUITES = [s for s in runner.discover_suites(opt_in=False) if s not in OWN_SUITES]
 
 
 @pytest.fixture(scope="module")
@@ -88,6 +88,19 @@ def test_other_suites_quick_run_validates(suite, taichi_arch, tmp_path):
     run_doc, paths = runner.run([suite], [taichi_arch], quick=True, out=tmp_path, timeout=600, log=None,
                                  plot=False)
     _check_run(run_doc, paths, [suite], taichi_arch)
+
+
+@pytest.mark.skipif(os.environ.get("VIBROTRACK_ARCH", "cpu") != "cpu", reason="Dask workers on the CPU: run once")
+def test_opt_in_batch_suite_runs_only_when_named(tmp_path):
+    pytest.importorskip("distributed")
+    assert "batch" in runner.discover_suites() and "batch" not in runner.discover_suites(opt_in=False)
+    run_doc, paths = runner.run(["batch"], ["cpu"], quick=True, out=tmp_path, timeout=600, log=None, plot=False)
+    _check_run(run_doc, paths, ["batch"], "cpu")
+    recs = run_doc["documents"][0]["results"]
+    assert {(r["kernel"], r["impl"]) for r in recs} == {
+        ("locate", "sequential"), ("locate", "dask-1"), ("locate", "dask-2"),
+        ("tiled_feature", "dask-2-tiles"), ("tiled_feature", "one-process")}
+    assert all(r["params"]["cluster_start_s"] > 0 for r in recs if r["impl"].startswith("dask-") and r["kernel"] == "locate")
 
 
 @pytest.mark.parametrize("suite, kernels", [("iir", {"sosfilt_frames"}),

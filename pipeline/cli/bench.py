@@ -25,7 +25,7 @@ def register(sub):
                     "SciPy/OpenCV/Acoular/NumPy references, and write JSON, Markdown tables and plots.",
     )
     p.add_argument("suites", nargs="*", metavar="SUITE",
-                   help="suites to run (default: all; --list names them)")
+                   help="suites to run (default: all but the opt-in ones such as batch; --list names them)")
     p.add_argument("--arch", default=None,
                    help="comma list of backends, each run in its own process (default: $VIBROTRACK_ARCH or cpu)")
     p.add_argument("--sizes", action="append", default=[], metavar="[SUITE=]LIST",
@@ -87,8 +87,9 @@ def run(args):
     from vibrotrack.bench import runner
 
     if args.list:
+        default = runner.discover_suites(opt_in=False)
         for s in runner.discover_suites():
-            print(s)
+            print(s if s in default else f"{s} (runs only when named)")
         return 0
     docs = _docs_target(args) if args.write_docs else None
     if args.from_json:
