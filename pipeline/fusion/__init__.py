@@ -10,19 +10,13 @@
 
 from vibrotrack.pipeline.lazy import lazy_exports
 
-_LAZY = {
-    "TemplateTracker": ".trackers",
-    "FusionTracker": ".trackers",
-    "fusion_weights": ".trackers",
-    "make_tracker": ".baselines",
-    "available_trackers": ".baselines",
-    "VisibleParticleFilter": ".baselines",
-    "AlignedStream": ".alignment",
-    "box_metrics": ".metrics",
-    "track_streams": ".run",
-    "track_to_folder": ".folder",
-    "TrackResult": ".folder",
-    "TRACK_PARAMETERS": ".folder",
+_LAZY = {  # name -> the submodule that defines it
+    **dict.fromkeys(["TemplateTracker", "FusionTracker", "fusion_weights"], ".trackers"),
+    **dict.fromkeys(["make_tracker", "available_trackers", "VisibleParticleFilter"], ".baselines"),
+    **dict.fromkeys(["AlignedStream"], ".alignment"),
+    **dict.fromkeys(["box_metrics"], ".metrics"),
+    **dict.fromkeys(["track_streams"], ".run"),
+    **dict.fromkeys(["track_to_folder", "TrackResult", "TRACK_PARAMETERS"], ".folder"),
 }
 
 __all__ = sorted(_LAZY)

@@ -9,17 +9,10 @@
 
 from vibrotrack.pipeline.lazy import lazy_exports
 
-_LAZY = {
-    "dask_client": ".workers",
-    "local_cluster": ".workers",
-    "worker_init": ".workers",
-    "run_batch": ".batch",
-    "locate_recording": ".batch",
-    "track_recording": ".batch",
-    "tiled_feature": ".tiling",
-    "locate_tiled": ".tiling",
-    "surfaces_parallel": ".tiling",
-    "track_parallel": ".tiling",
+_LAZY = {  # name -> the submodule that defines it
+    **dict.fromkeys(["dask_client", "local_cluster", "worker_init"], ".workers"),
+    **dict.fromkeys(["run_batch", "locate_recording", "track_recording"], ".batch"),
+    **dict.fromkeys(["tiled_feature", "locate_tiled", "surfaces_parallel", "track_parallel"], ".tiling"),
 }
 
 __all__ = sorted(_LAZY)

@@ -7,14 +7,10 @@
 
 from vibrotrack.pipeline.lazy import lazy_exports
 
-_LAZY = {
-    "Fan": ".hfr",
-    "render_fan_scene": ".hfr",
-    "render_multicopter_scene": ".hfr",
-    "write_scene": ".hfr",
-    "write_fan_scene": ".hfr",
-    "write_multicopter_scene": ".hfr",
-    "make_av_sequence": ".av",
+_LAZY = {  # name -> the submodule that defines it
+    **dict.fromkeys(["Fan", "render_fan_scene", "render_multicopter_scene", "write_scene", "write_fan_scene",
+                     "write_multicopter_scene"], ".hfr"),
+    **dict.fromkeys(["make_av_sequence"], ".av"),
 }
 
 __all__ = sorted(_LAZY)

@@ -8,15 +8,10 @@
 
 from vibrotrack.pipeline.lazy import lazy_exports
 
-_LAZY = {
-    "VibrationLocalizer": ".localizer",
-    "LocalizationResult": ".localizer",
-    "SourceBroke": ".localizer",
-    "locate_to_folder": ".folder",
-    "LocateResult": ".folder",
-    "LOCATE_PARAMETERS": ".folder",
-    "demo_to_folder": ".demo",
-    "DemoResult": ".demo",
+_LAZY = {  # name -> the submodule that defines it
+    **dict.fromkeys(["VibrationLocalizer", "LocalizationResult", "SourceBroke"], ".localizer"),
+    **dict.fromkeys(["locate_to_folder", "LocateResult", "LOCATE_PARAMETERS"], ".folder"),
+    **dict.fromkeys(["demo_to_folder", "DemoResult"], ".demo"),
 }
 
 __all__ = sorted(_LAZY)
