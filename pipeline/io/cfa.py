@@ -1,10 +1,12 @@
-"""Colour filter arrays (Bayer mosaics) of raw high-speed camera frames: demosaic, then luminance.
+"""Colour of camera frames: RGB to luminance, and Bayer mosaics of raw frames demosaiced to luminance.
+
+:func:`luminance` converts RGB with the Rec. 601 weights, ``0.299 R + 0.587 G + 0.114 B``; every
+source of colour frames (videos, image folders, colour MRAW and cine files) uses it.
 
 A colour sensor records one colour per pixel through a 2x2 Bayer mosaic named by its top-left
 four pixels, row by row (``"RGGB"``: red at (0, 0), green at (0, 1) and (1, 0), blue at (1, 1)).
 OpenCV's edge-aware bilinear demosaicing (``cv2.cvtColor`` with ``COLOR_Bayer<PATTERN>2RGB``) fills
-in the two missing colours of every pixel; the result is converted to luminance with the Rec. 601
-weights of :func:`vibrotrack.pipeline.io.sources.luminance`.
+in the two missing colours of every pixel; the result is converted by :func:`luminance`.
 """
 
 from __future__ import annotations
@@ -13,10 +15,15 @@ import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
 
-__all__ = ["BAYER_PATTERNS", "check_pattern", "demosaic_luminance", "mosaic"]
+__all__ = ["BAYER_PATTERNS", "luminance", "check_pattern", "demosaic_luminance", "mosaic"]
 
 BAYER_PATTERNS = ("RGGB", "BGGR", "GRBG", "GBRG")
 _LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+
+
+def luminance(rgb):
+    """``(..., 3)`` RGB (channel order R, G, B) to float32 luminance ``(...)``, Rec. 601 weights."""
+    return (np.asarray(rgb).astype(np.float32) @ _LUMA).astype(np.float32)
 
 
 def check_pattern(pattern, what):
@@ -48,7 +55,7 @@ def demosaic_luminance(raw, pattern):
     raw = np.ascontiguousarray(raw)
     out = np.empty(raw.shape, dtype=np.float32)
     for t in range(raw.shape[0]):
-        out[t] = cv2.cvtColor(raw[t], code).astype(np.float32) @ _LUMA
+        out[t] = luminance(cv2.cvtColor(raw[t], code))
     return out
 
 

@@ -49,6 +49,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.io.cfa import demosaic_luminance, luminance
 from vibrotrack.pipeline.io.mraw import unpack12
 
 __all__ = ["CineHeader", "CineFile", "read_cine_header", "unpack10", "LINLUT", "CineTimestampWarning"]
@@ -444,9 +445,6 @@ class CineFile:
 
     def read(self, start, stop):
         """Frames ``start:stop``: ``(T, H, W)`` uint8/uint16 (mono or raw mosaic) or float32 (colour)."""
-        from vibrotrack.pipeline.io.cfa import demosaic_luminance
-        from vibrotrack.pipeline.io.sources import luminance
-
         h = self.header
         if stop > self.frames_in_file:
             raise InputError(f"{self.path}: frame {max(start, self.frames_in_file)} is missing: the file holds "

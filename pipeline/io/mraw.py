@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.io.cfa import check_pattern, demosaic_luminance
 
 __all__ = ["MrawHeader", "read_header", "MrawFile", "pack12", "unpack12", "write_mraw"]
 
@@ -120,8 +121,6 @@ def read_header(path, bayer=None):
         Missing file, missing or malformed keys, unsupported bit depth, colour recordings without a
         pattern, interpolated colour.
     """
-    from vibrotrack.pipeline.io.cfa import check_pattern
-
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise InputError(f"{path}: no such header file")
@@ -260,8 +259,6 @@ class MrawFile:
                 raise InputError(f"{self.header_path}: 12-bit frames with an odd number of pixels are not supported")
             out = unpack12(chunk, T * n).reshape(T, h.height, h.width)
         if h.pattern and not self.raw:
-            from vibrotrack.pipeline.io.cfa import demosaic_luminance
-
             return demosaic_luminance(out, h.pattern)
         return out
 

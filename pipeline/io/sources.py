@@ -35,6 +35,9 @@ from collections import namedtuple
 import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.io.cfa import luminance
+from vibrotrack.pipeline.io.cine import CineFile
+from vibrotrack.pipeline.io.mraw import MrawFile
 
 __all__ = ["Chunk", "Source", "ArraySource", "FolderSource", "VideoSource", "MrawSource", "CineSource", "open_source",
            "LossyCodecWarning", "IMAGE_EXTENSIONS", "VIDEO_EXTENSIONS", "CAMERA_FORMATS", "luminance"]
@@ -57,13 +60,6 @@ CAMERA_FORMATS = {
 
 class LossyCodecWarning(UserWarning):
     """The video uses a lossy codec: compression smooths the pixel flicker the method needs."""
-
-
-def luminance(rgb):
-    """``(..., 3)`` RGB (channel order R, G, B) to float32 luminance, Rec. 601 weights."""
-    rgb = np.asarray(rgb)
-    w = np.array([0.299, 0.587, 0.114], dtype=np.float32)
-    return (rgb.astype(np.float32) @ w).astype(np.float32)
 
 
 def _natural_key(name):
@@ -433,8 +429,6 @@ class MrawSource(_CameraFileSource):
     """
 
     def __init__(self, header_path, fps=None, gray=True, mraw_path=None, bayer=None, raw=False):
-        from vibrotrack.pipeline.io.mraw import MrawFile
-
         f = MrawFile(header_path, mraw_path, bayer=bayer, raw=raw)
         h = f.header
         super().__init__(f, header_path, fps, gray, h.effective_bits if h.bits > 8 else 8)
@@ -449,8 +443,6 @@ class CineSource(_CameraFileSource):
     """
 
     def __init__(self, path, fps=None, gray=True, raw=False):
-        from vibrotrack.pipeline.io.cine import CineFile
-
         f = CineFile(path, raw=raw)
         super().__init__(f, path, fps, gray, f.header.bit_depth)
         self._header_times = fps is None
