@@ -12,7 +12,11 @@ _LAZY = {
     "VibrationLocalizer": ".vibration.localizer",
     "locate_to_folder": ".vibration.folder",
     "LocateResult": ".vibration.folder",
+    # frame sources: videos, image folders, arrays, Photron MRAW, Phantom cine
     "open_source": ".io.sources",
+    "Source": ".io.sources",
+    "MrawSource": ".io.sources",
+    "CineSource": ".io.sources",
     # template-matching fusion tracking
     "TemplateTracker": ".fusion.trackers",
     "FusionTracker": ".fusion.trackers",

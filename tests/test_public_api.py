@@ -6,8 +6,9 @@ import inspect
 import pytest
 
 #: Packages whose ``__all__`` is the documented API (each name loaded lazily from a submodule).
-PACKAGES = ["vibrotrack.kernels", "vibrotrack.pipeline", "vibrotrack.pipeline.vibration", "vibrotrack.pipeline.fusion",
-            "vibrotrack.pipeline.scaleout", "vibrotrack.pipeline.synth"]
+PACKAGES = ["vibrotrack.kernels", "vibrotrack.pipeline", "vibrotrack.pipeline.io", "vibrotrack.pipeline.vibration",
+            "vibrotrack.pipeline.fusion", "vibrotrack.pipeline.acoustic", "vibrotrack.pipeline.scaleout",
+            "vibrotrack.pipeline.synth"]
 
 
 @pytest.mark.parametrize("package", PACKAGES)
