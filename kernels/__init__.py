@@ -4,7 +4,10 @@ Compute only: no file I/O, no plotting, no global state beyond the backend. Impo
 does not import or initialise Taichi; the first kernel call initialises it lazily from
 ``VIBROTRACK_ARCH`` (default ``cpu``) unless :func:`init` was called first.
 
-Every public kernel has a same-signature twin in :mod:`vibrotrack.kernels.reference`.
+Every public kernel has a same-signature twin in :mod:`vibrotrack.kernels.reference`. One private
+subpackage per family (``_vibration``, ``_correlation``, ``_acoustic``), each with a ``contract``
+module (checks, result types, warm-up rules) that its Taichi kernels and its ``reference`` twins
+import; the two sides never import each other.
 """
 
 from importlib import import_module
@@ -25,33 +28,33 @@ from ._backend import (  # noqa: F401
 # Public names defined in submodules, loaded on first access (PEP 562) so that importing
 # vibrotrack.kernels stays cheap and never touches Taichi. name -> submodule.
 _LAZY = {
-    # vibration feature (IIR, moving windows, fused feature): Taichi kernels (kernel-core issue)
-    "sosfilt_frames": "._iir",
-    "sosfilt_frames_zi": "._iir",
-    "settling_frames": "._iir",
-    "warmup_frames": "._feature",
-    "move_max": "._window",
-    "move_min": "._window",
-    "move_range": "._window",
-    "move_mean": "._window",
-    "StreamWindowState": "._window",
-    "VibrationFeature": "._feature",
-    "FeatureResult": "._feature",
-    # correlation surfaces (correlation issue): match_template, surface_stats, TemplateMatcher
-    "match_template": "._ncc",
-    "surface_stats": "._ncc",
-    "TemplateMatcher": "._ncc",
-    "SurfaceStats": "._ncc",
-    # acoustic imaging (acoustic issue)
-    "beamform": "._beamform",
-    "Beamformer": "._beamform",
-    "power_to_db": "._ref_acoustic",
+    # vibration feature (docs/method.md §1): IIR, moving windows, fused feature
+    "sosfilt_frames": "._vibration.iir",
+    "sosfilt_frames_zi": "._vibration.iir",
+    "settling_frames": "._vibration.contract",
+    "warmup_frames": "._vibration.contract",
+    "move_max": "._vibration.window",
+    "move_min": "._vibration.window",
+    "move_range": "._vibration.window",
+    "move_mean": "._vibration.window",
+    "StreamWindowState": "._vibration.window",
+    "VibrationFeature": "._vibration.feature",
+    "FeatureResult": "._vibration.contract",
+    # correlation surfaces (docs/method.md §2.1-2.2)
+    "match_template": "._correlation.matcher",
+    "surface_stats": "._correlation.stats",
+    "TemplateMatcher": "._correlation.matcher",
+    "SurfaceStats": "._correlation.contract",
+    # acoustic images (docs/method.md §3)
+    "beamform": "._acoustic.beamform",
+    "Beamformer": "._acoustic.beamform",
+    "power_to_db": "._acoustic.contract",
     # reference twins, as a submodule
     "reference": ".reference",
 }
 
 __all__ = sorted(["init", "ensure_init", "current_arch", "is_initialized", "probe_archs", "sync",
-                  "BackendError", "ARCHS", *_LAZY])
+                  "auto_reason", "vulkan_is_software", "BackendError", "ARCHS", *_LAZY])
 
 
 def __getattr__(name):

@@ -4,15 +4,15 @@ Taichi is initialised by :func:`init`, or lazily by the first kernel call (throu
 :func:`ensure_init`) from the ``VIBROTRACK_ARCH`` environment variable (default ``cpu``).
 Importing :mod:`vibrotrack.kernels` never initialises Taichi.
 
-Two facts of Taichi 1.7.4 shape this module:
+Three facts of Taichi 1.7.4 shape this module:
 
 * a second ``ti.init`` in one process can segfault, so :func:`init` refuses to switch arch;
 * kernels must run in the thread that called ``ti.init`` (Taichi's LLVM context asserts
   otherwise), so :func:`ensure_init` checks the calling thread and raises a readable error;
 * its offline cache of compiled kernels can hand back the binary of an *earlier version* of a
-  kernel whose source changed (seen here: a kernel factory's new image layout loaded the old
-  code and segfaulted), so :func:`init` keeps the cache in a directory named after a hash of
-  this package's kernel sources (:func:`kernel_cache_path`).
+  kernel whose source changed (a kernel factory's changed image layout then runs the old code
+  and segfaults), so :func:`init` keeps the cache in a directory named after a hash of this
+  package's kernel sources (:func:`kernel_cache_path`).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ import threading
 __all__ = [
     "ARCHS",
     "BackendError",
+    "auto_reason",
     "init",
     "ensure_init",
     "is_initialized",
@@ -37,13 +38,15 @@ __all__ = [
     "vulkan_is_software",
 ]
 
-#: Taichi 1.7.4 cuts a CPU range-for whose bound is a runtime value into tasks of 512 iterations
-#: (its adaptive block size, ``codegen_cpu.cpp``), one task per thread at a time, so a loop of
-#: fewer iterations runs on one thread (measured here: 512 iterations of equal work used 1.00
-#: cores, 1024 used 1.99). CPU kernels whose outer loop has fewer work items run
-#: ``items * spread >= CPU_SPREAD`` iterations instead, of which every ``spread``-th does an item
-#: and the rest nothing (``kernels/_ncc.py``, ``kernels/_feature.py``).
-CPU_SPREAD = 1024
+#: Taichi 1.7.4 cuts a CPU range-for whose bound is a runtime value into tasks of this many
+#: iterations (its adaptive block size, ``codegen_cpu.cpp``), one task per thread at a time, so a
+#: loop of fewer iterations runs on one thread (measured: 512 iterations of equal work used 1.00
+#: cores, 1024 used 1.99).
+CPU_TASK = 512
+#: CPU kernels whose outer loop has fewer work items run ``items * spread >= CPU_SPREAD``
+#: iterations instead, of which every ``spread``-th does an item and the rest nothing
+#: (:mod:`._parallel`).
+CPU_SPREAD = 2 * CPU_TASK
 
 #: Arch names accepted by :func:`init` (``gpu`` = any GPU arch; ``auto`` = best available).
 ARCHS = ("cpu", "cuda", "vulkan", "metal", "gpu", "auto")
@@ -164,8 +167,8 @@ def kernel_cache_path(base=None, sources=None):
 
     ``base`` (default ``TI_OFFLINE_CACHE_FILE_PATH`` or ``~/.cache/taichi/ticache``) joined with
     ``vibrotrack-<hash>``, the hash taken over ``sources`` (default: the bytes of every module of
-    :mod:`vibrotrack.kernels`), so that changed kernels never meet binaries compiled from their
-    old source. The four most recently used such directories are kept; older ones are removed.
+    :mod:`vibrotrack.kernels` and its subpackages), so that changed kernels never meet binaries
+    compiled from their old source. The four most recently used such directories are kept; older ones are removed.
     """
     if base is None:
         base = os.environ.get("TI_OFFLINE_CACHE_FILE_PATH") or os.path.join(
@@ -173,7 +176,7 @@ def kernel_cache_path(base=None, sources=None):
     if sources is None:
         here = os.path.dirname(os.path.abspath(__file__))
         sources = []
-        for path in sorted(glob.glob(os.path.join(here, "*.py"))):
+        for path in sorted(glob.glob(os.path.join(here, "**", "*.py"), recursive=True)):
             with open(path, "rb") as f:
                 sources.append(f.read())
     digest = hashlib.sha256()

@@ -15,10 +15,6 @@ FRAME_DTYPES = (np.uint8, np.uint16, np.float32)
 _FRAME_DTYPE_NAMES = "uint8, uint16 or float32"
 
 
-def _shape(a):
-    return "x".join(str(s) for s in a.shape) if a.ndim else "scalar"
-
-
 #: Largest magnitude accepted in float32 frames: far above any brightness, far below where sums of a
 #: few hundred frames' ranges (or squares in the correlation kernels' float64 sums) overflow.
 FLOAT_FRAME_LIMIT = 1e30

@@ -73,7 +73,7 @@ def test_matches_twin_and_per_stage_kernels(arch, ns, dtype, shape, n0, nf, thet
     assert got.count[feat.warmup:].max() > 0  # the case does detect something
 
     # exactly the per-stage kernels' numbers. Only the CPU backend runs the fused kernel; elsewhere
-    # VibrationFeature chains these same stages (kernels/_feature.py), so the check would be vacuous
+    # VibrationFeature chains these same stages (kernels/_vibration/feature.py), so the check would be vacuous
     # there and only the comparison with the twin below applies.
     if arch == "cpu":
         K, G, ratio, V, (count, cx, cy, x0, y0, x1, y1) = per_stage(sos, frames, n0, nf, theta1, 0.5, feat.warmup)

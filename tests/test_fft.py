@@ -1,9 +1,9 @@
-"""Batched radix FFT in Taichi (kernels/_fft.py) against numpy.fft."""
+"""Batched radix FFT in Taichi (kernels/_correlation/fft.py) against numpy.fft."""
 
 import numpy as np
 import pytest
 
-from vibrotrack.kernels import _fft
+from vibrotrack.kernels._correlation import fft as _fft
 
 
 @pytest.mark.parametrize("n", [1, 3, 32, 64, 96, 384])  # 32, 96: a radix-4 stage

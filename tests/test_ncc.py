@@ -1,4 +1,4 @@
-"""Correlation surfaces (issue 3): Taichi kernels against OpenCV's TM_CCOEFF_NORMED and properties.
+"""Correlation surfaces (docs/method.md §2.1-2.2): Taichi kernels against OpenCV's TM_CCOEFF_NORMED and properties.
 
 Image sizes are chosen so that few FFT sizes are compiled (the direct path takes the template size
 at run time: one kernel per dtype).
@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from vibrotrack import kernels
-from vibrotrack.kernels import _ncc
+from vibrotrack.kernels._correlation import core, matcher, spectral
 from vibrotrack.kernels import reference as ref
 
-PARITY = 1e-4  # max abs difference to cv2 (issue 3)
+PARITY = 1e-4  # max abs difference to the OpenCV twin
 BOUND = 1.0 + 1e-6
 H, W = 37, 45  # odd; every template below gives FFT sizes N0 = 64, N1 in {32, 64}
 
@@ -183,8 +183,8 @@ def test_properties(rng, method):
 
 
 def test_auto_picks_both_paths():
-    assert _ncc.choose_method((480, 640), (3, 3)) == "direct"
-    assert _ncc.choose_method((480, 640), (64, 64)) == "fft"
+    assert matcher.choose_method((480, 640), (3, 3)) == "direct"
+    assert matcher.choose_method((480, 640), (64, 64)) == "fft"
     m = kernels.TemplateMatcher(np.arange(12, dtype=np.uint8).reshape(3, 4), (H, W))
     assert m.method in ("direct", "fft")
 
@@ -342,7 +342,7 @@ def test_single_launch_participants(rng, monkeypatch, arch):
     case = _one_launch_case(rng)
     want = _one_launch_results(*case)
     for workers in (1, 5):
-        monkeypatch.setattr(_ncc, "_PIPELINE_WORKERS", workers)
+        monkeypatch.setattr(matcher, "_PIPELINE_WORKERS", workers)
         for a, b in zip(_one_launch_results(*case), want):
             np.testing.assert_array_equal(a, b)
 
@@ -381,7 +381,7 @@ def test_fft_geometry_split():
     for _ in range(300):
         H, W = rng.integers(1, 700, 2)
         h, w = rng.integers(1, H + 1), rng.integers(1, W + 1)
-        g = _ncc._fft_geometry(H, W, h, w)
+        g = spectral.fft_geometry(H, W, h, w)
         ow = W - w + 1
         assert g["ow"] == ow and 0 < g["owa"] <= ow
         assert g["owa"] == ow or g["owa"] % 8 == 0
@@ -400,7 +400,7 @@ def test_frame_layouts(rng, layout, dtype, monkeypatch):
     W = 45 if layout == "odd width" else 48
     frames = _image(rng, dtype, (3, 37, W))
     if layout == "aligned":
-        buf = _ncc._aligned_zeros(frames.shape, dtype)
+        buf = core.aligned_zeros(frames.shape, dtype)
         buf[...] = frames
         frames = buf
         assert frames.ctypes.data % 64 == 0
@@ -414,5 +414,5 @@ def test_frame_layouts(rng, layout, dtype, monkeypatch):
     want = np.stack([ref.match_template(np.ascontiguousarray(f), tpl) for f in frames])
     assert np.abs(m.surface(frames) - want).max() <= PARITY
     assert np.abs(m.surface(frames[2]) - want[2]).max() <= PARITY
-    monkeypatch.setattr(_ncc, "_CPU_PLANE_ELEMS", 1)  # one frame a launch group
+    monkeypatch.setattr(matcher, "_CPU_PLANE_ELEMS", 1)  # one frame a launch group
     assert np.abs(m.surface(frames) - want).max() <= PARITY

@@ -1,18 +1,17 @@
 """Per-pixel IIR band-pass (cascade of second-order sections) as a streaming Taichi kernel."""
 
-
 import functools
 
 import numpy as np
 import scipy.signal as signal
 import taichi as ti
 
-from . import _vib_core as core
-from ._backend import ensure_init
-from ._ref_vibration import _check_zi, settling_frames  # noqa: F401  (settling_frames re-exported)
-from ._validate import as_frames, check_sos
+from .._backend import ensure_init
+from .._validate import as_frames, check_sos
+from . import core
+from .contract import check_zi
 
-__all__ = ["sosfilt_frames", "sosfilt_frames_zi", "settling_frames"]
+__all__ = ["sosfilt_frames", "sosfilt_frames_zi"]
 
 
 @functools.cache
@@ -79,7 +78,7 @@ def sosfilt_frames(sos, frames, zi=None):
     if zi is None:
         zi = np.zeros((ns, H, W, 2), np.float32)
     else:
-        zi = _check_zi(zi, ns, H, W).astype(np.float32)
+        zi = check_zi(zi, ns, H, W).astype(np.float32)
     ensure_init()
     limit = core.launch_frames()
     if limit is not None and T > limit:

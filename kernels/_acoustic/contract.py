@@ -1,7 +1,10 @@
-"""NumPy reference twin of the conventional (delay-and-sum) frequency-domain beamformer.
+"""The contract of the beamforming kernel and its twin (docs/method.md §3).
 
-The contract for :mod:`vibrotrack.kernels._beamform`; Acoular's ``BeamformerBase`` is the external
-reference in the tests. The conventions are Acoular's (``acoular.spectra.PowerSpectra``,
+Both the Taichi kernel (:mod:`.beamform`) and its NumPy twin (:mod:`.reference`) import this
+module; they never import each other. It holds the parameter checks, the geometry (distances,
+steering amplitudes, scaling) in :class:`BeamformerBase`, from which both ``Beamformer`` twins
+derive, and :func:`power_to_db`. Acoular's ``BeamformerBase`` is the external reference in the
+tests. The conventions are Acoular's (``acoular.spectra.PowerSpectra``,
 ``acoular.fbeamform.BeamformerBase``, ``acoular.fastFuncs.beamformerFreq``):
 
 * every map is one *frame* of ``frame_size`` consecutive samples (one video frame's block); inside a
@@ -31,7 +34,7 @@ import numbers
 
 import numpy as np
 
-__all__ = ["Beamformer", "beamform", "STEER_TYPES", "WINDOWS", "power_to_db"]
+__all__ = ["BeamformerBase", "STEER_TYPES", "WINDOWS", "OVERLAPS", "power_to_db"]
 
 STEER_TYPES = ("classic", "inverse", "true level", "true location")
 #: Window names as in Acoular's ``PowerSpectra.window`` (case-insensitive here).
@@ -65,8 +68,8 @@ def _positions(a, name, last=3):
     return arr
 
 
-class Beamformer:
-    """Conventional frequency-domain beamformer: microphone signals to one power map per frame.
+class BeamformerBase:
+    """Parameters, geometry and signal checks shared by both ``Beamformer`` twins (no beamforming).
 
     Parameters
     ----------
@@ -221,44 +224,6 @@ class Beamformer:
         i0, i1 = self.bins
         return 2.0 * np.pi * self.freqs[i0:i1] / self.c
 
-    # ---- the beamformer
-    def _power(self, spec):
-        """``(T, B, F, M)`` spectra -> ``(T, G)`` float64 band power (the reference computation)."""
-        t = spec.shape[0]
-        out = np.zeros((t, self.rm.shape[0]))
-        amp2 = self.amp ** 2
-        for fi, k in enumerate(self.wavenumbers()):
-            steer = self.amp * np.exp(1j * k * self.rm)  # (G, M): conj of Acoular's h, times sqrt(c_g)
-            x = spec[:, :, fi, :]  # (T, B, M)
-            s = np.einsum("tbm,gm->tbg", x, steer)
-            p = (s.real ** 2 + s.imag ** 2).sum(1)  # (T, G)
-            if self.r_diag:
-                p -= np.einsum("tbm,gm->tg", x.real ** 2 + x.imag ** 2, amp2)
-            p *= self.scale * self.norm
-            if self.r_diag:
-                np.maximum(p, 0.0, out=p)
-            out += p
-        return out
-
-    def process(self, signals):
-        """Power maps of every whole frame in ``signals``.
-
-        Parameters
-        ----------
-        signals : ndarray, shape (N, M)
-            ``N`` samples of ``M`` microphones; samples past the last whole frame are ignored.
-
-        Returns
-        -------
-        ndarray, shape (T, *grid_shape), float32
-            ``T = N // frame_size`` maps of squared sound pressure (or dB with ``db=True``).
-        """
-        p = self._power(self.spectra(signals))
-        maps = p.astype(np.float32).reshape((p.shape[0], *self.grid_shape))
-        return power_to_db(maps) if self.db else maps
-
-    __call__ = process
-
 
 def _count(n, name):
     if isinstance(n, bool) or not isinstance(n, numbers.Integral):
@@ -279,13 +244,3 @@ def _steer_amplitudes(steer, rm, r0):
     if steer == "true level":
         return (1.0 / rm) / (r0 * inv2)[:, None]
     return (1.0 / rm) / np.sqrt(m * inv2)[:, None]  # true location
-
-
-def beamform(signals, mic_pos, grid_pos, sample_rate, frame_size, **options):
-    """One power map per frame: ``Beamformer(mic_pos, grid_pos, sample_rate, frame_size, **options)(signals)``.
-
-    Returns
-    -------
-    ndarray, shape (T, *grid_shape), float32
-    """
-    return Beamformer(mic_pos, grid_pos, sample_rate, frame_size, **options).process(signals)

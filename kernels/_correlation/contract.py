@@ -1,10 +1,12 @@
-"""NumPy/OpenCV twins of the correlation-surface kernels (same signatures, same contracts).
+"""The contract of the correlation-surface kernels and their twins (docs/method.md §2.1-2.2).
 
-They define what the Taichi kernels in :mod:`vibrotrack.kernels` compute (docs/method.md §2.1-2.2) and are
-the reference in the tests.
+Both the Taichi kernels (:mod:`.matcher` and the modules it launches) and their NumPy/OpenCV twins
+(:mod:`.reference`) import this module; they never import each other. It holds the input checks,
+the result type :class:`SurfaceStats` and :class:`MatcherBase`, the template and shape handling
+both ``TemplateMatcher`` twins share.
 
-Contracts shared with the kernels
----------------------------------
+Contract
+--------
 * ``match_template(image, template)`` is OpenCV's ``TM_CCOEFF_NORMED``: at every top-left ``(x, y)``
   with the ``h x w`` window inside the image,
   ``s = sum (I - mean_I)(R - mean_R) / sqrt(sum (I - mean_I)^2 * sum (R - mean_R)^2)``.
@@ -22,7 +24,7 @@ Contracts shared with the kernels
   1e-12``; sums in float64 or exact integers), which is far above float64 rounding and far below any
   variance whose score a float32 numerator can resolve. In colour each channel is decided on its
   own (a constant channel contributes 0 to the mean).
-* OpenCV computes the scores, from image and template both minus the template's mean (the same
+* The reference twin computes the scores with OpenCV, from image and template both minus the template's mean (the same
   scores mathematically; without it OpenCV's float32 numerator is off by up to ~1e-3 on bright
   uint16 frames, where it correlates raw values).
 * Every score lies in ``[-1, 1]`` (rounding can overshoot 1 by ~1e-7, the kernels clip to [-1, 1]).
@@ -36,21 +38,28 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
-from ._validate import FRAME_DTYPES
+from .._validate import FRAME_DTYPES
 
 __all__ = [
     "ZERO_VARIANCE_RTOL",
+    "METHODS",
     "SurfaceStats",
-    "match_template",
-    "surface_stats",
-    "TemplateMatcher",
+    "MatcherBase",
+    "check_image_shape",
+    "check_match_inputs",
+    "check_method",
+    "check_region",
+    "check_surface",
+    "check_template",
+    "check_template_update",
 ]
 
 #: A window/template is constant when its variance sum is <= this times its sum of squares.
 ZERO_VARIANCE_RTOL = 1e-12
+#: Numerator paths of ``match_template`` and ``TemplateMatcher`` (``"auto"``: the cheaper one).
+METHODS = ("auto", "direct", "fft")
 
 _DTYPE_NAMES = "uint8, uint16 or float32"
 
@@ -171,71 +180,12 @@ def check_region(region, sh, sw):
     return x0, y0, x1, y1
 
 
-# --------------------------------------------------------------------------- surfaces
-def _box_sums(plane, h, w):
-    """float64 window sums of ``plane`` and of its square, for every top-left, from integral images."""
-    p = plane.astype(np.float64)
-    out = []
-    for q in (p, p * p):
-        ii = np.zeros((q.shape[0] + 1, q.shape[1] + 1))
-        ii[1:, 1:] = q.cumsum(0).cumsum(1)
-        out.append(ii[h:, w:] - ii[:-h, w:] - ii[h:, :-w] + ii[:-h, :-w])
-    return out
-
-
-def _plane_surface(plane, tplane):
-    """One channel: OpenCV's TM_CCOEFF_NORMED with the zero-variance rule and clipping."""
-    h, w = tplane.shape
-    n = h * w
-    t = tplane.astype(np.float64)
-    t_var = ((t - t.mean()) ** 2).sum()
-    if t_var <= ZERO_VARIANCE_RTOL * (t * t).sum():
-        return np.zeros((plane.shape[0] - h + 1, plane.shape[1] - w + 1), np.float64)
-    # OpenCV's float32 numerator cancels catastrophically on bright uint16 or float data (it
-    # correlates raw values and subtracts S1 * mean_R afterwards); the score does not change when
-    # a constant is subtracted from image and template, so hand it both minus the template mean.
-    offset = t.mean()
-    s = cv2.matchTemplate((plane.astype(np.float64) - offset).astype(np.float32),
-                          (t - offset).astype(np.float32), cv2.TM_CCOEFF_NORMED).astype(np.float64)
-    s1, s2 = _box_sums(plane, h, w)
-    w_var = s2 - s1 * s1 / n
-    s[w_var <= ZERO_VARIANCE_RTOL * s2] = 0.0
-    return np.clip(np.nan_to_num(s, nan=0.0, posinf=0.0, neginf=0.0), -1.0, 1.0)
-
-
-def _frame_surface(frame, template):
-    if template.ndim == 2:
-        return _plane_surface(frame, template)
-    return sum(_plane_surface(frame[..., c], template[..., c]) for c in range(3)) / 3.0
-
-
-def match_template(image, template, *, method="auto"):
-    """Zero-mean normalised cross-correlation surface (OpenCV ``TM_CCOEFF_NORMED``).
-
-    Parameters
-    ----------
-    image : ndarray, shape (H, W), (H, W, 3), (T, H, W) or (T, H, W, 3)
-        uint8, uint16 or float32; the template's number of dimensions tells a gray batch from a
-        colour image (see the module notes).
-    template : ndarray, shape (h, w) or (h, w, 3)
-        uint8, uint16 or float32, ``h <= H``, ``w <= W``.
-    method : {"auto", "direct", "fft"}
-        How the kernel computes the numerator; accepted and ignored here (OpenCV does it).
-
-    Returns
-    -------
-    ndarray, float32, shape (H - h + 1, W - w + 1) or (T, H - h + 1, W - w + 1)
-        Scores in [-1, 1]; 0 where the window or the template has zero variance.
-    """
-    batched, T, H, W, C = check_match_inputs(image, template)
-    if method not in ("auto", "direct", "fft"):
+def check_method(method):
+    """``method`` must be one of :data:`METHODS`."""
+    if method not in METHODS:
         raise ValueError(f"method must be 'auto', 'direct' or 'fft'; got {method!r}")
-    frames = image if batched else image[None]
-    out = np.stack([_frame_surface(f, template) for f in frames]).astype(np.float32)
-    return out if batched else out[0]
 
 
-# --------------------------------------------------------------------------- statistics
 @dataclass
 class SurfaceStats:
     """Statistics of a correlation surface (docs/method.md §2.2, §2.4).
@@ -274,82 +224,47 @@ def check_surface(surface):
     return surface.ndim == 3
 
 
-def surface_stats(surface, region=None):
-    """Maximum, argmax (``cv2.minMaxLoc`` ties), mean and standard deviation of a surface.
-
-    Parameters
-    ----------
-    surface : ndarray, shape (sh, sw) or (T, sh, sw)
-    region : (x, y, w, h), optional
-        Restrict the maximum to top-left positions in this rectangle, clipped to the surface.
-
-    Returns
-    -------
-    SurfaceStats
-    """
-    batched = check_surface(surface)
-    s = surface if batched else surface[None]
-    x0, y0, x1, y1 = check_region(region, s.shape[1], s.shape[2])
-    mx, xs, ys, means, stds = [], [], [], [], []
-    for plane in s:
-        sub = np.ascontiguousarray(plane[y0:y1, x0:x1], dtype=np.float32)
-        _, vmax, _, loc = cv2.minMaxLoc(sub)
-        mx.append(vmax)
-        xs.append(loc[0] + x0)
-        ys.append(loc[1] + y0)
-        p = plane.astype(np.float64)
-        means.append(p.mean())
-        stds.append(p.std())
-    if batched:
-        return SurfaceStats(np.array(mx, np.float32), np.array(xs, np.int64), np.array(ys, np.int64),
-                            np.array(means), np.array(stds))
-    return SurfaceStats(float(mx[0]), int(xs[0]), int(ys[0]), float(means[0]), float(stds[0]))
-
-
-class TemplateMatcher:
-    """A template prepared for matching against image after image of one shape.
+class MatcherBase:
+    """Template and shape handling shared by both ``TemplateMatcher`` twins (no computation).
 
     Parameters
     ----------
     template : ndarray, shape (h, w) or (h, w, 3)
+        uint8, uint16 or float32, finite; kept as a copy in ``.template``.
     image_shape : tuple
         Shape of one image, ``(H, W)`` or ``(H, W, 3)`` (a batch's shape is accepted too).
     method : {"auto", "direct", "fft"}
+
+    Attributes
+    ----------
+    image_shape : tuple
+        ``(H, W)`` or ``(H, W, 3)``.
+    surface_shape : (int, int)
+        ``(H - h + 1, W - w + 1)``.
     """
 
-    def __init__(self, template, image_shape, *, method="auto"):
+    def __init__(self, template, image_shape, method):
         check_template(template)
-        if method not in ("auto", "direct", "fft"):
-            raise ValueError(f"method must be 'auto', 'direct' or 'fft'; got {method!r}")
+        check_method(method)
         try:
             image_shape = tuple(int(s) for s in image_shape)
         except TypeError:
             raise TypeError(f"image_shape must be a tuple of ints; got {image_shape!r}")
-        batched, _, H, W, C = check_image_shape(image_shape, template.shape, name="image_shape")
-        self.template = template.copy()
-        self.method = method
+        _, _, H, W, C = check_image_shape(image_shape, template.shape, name="image_shape")
+        self.template = np.array(template)
         self.image_shape = (H, W) if C == 1 else (H, W, 3)
         self.surface_shape = (H - template.shape[0] + 1, W - template.shape[1] + 1)
 
     def set_template(self, template):
         """Replace the template by another of the same shape."""
         check_template_update(template, self.template)
-        self.template = template.copy()
+        self.template = np.array(template)
 
     def _check(self, image):
+        """Check an image or batch against the template and ``image_shape``: ``(batched, T)``."""
         batched, T, H, W, C = check_match_inputs(image, self.template)
         got = (H, W) if C == 1 else (H, W, 3)
         if got != self.image_shape:
             raise ValueError(f"image must have shape {self.image_shape} (or a batch of them), as given to "
                              f"TemplateMatcher; got {image.shape}")
-        return batched
-
-    def surface(self, image):
-        """Surface of one image ``(sh, sw)`` or of a batch ``(T, sh, sw)``, float32."""
-        self._check(image)
-        return match_template(image, self.template)
-
-    def stats(self, image, region=None):
-        """``(surface, SurfaceStats)`` for one image or a batch."""
-        s = self.surface(image)
-        return s, surface_stats(s, region)
+        return batched, T

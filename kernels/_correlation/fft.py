@@ -20,7 +20,7 @@ Conventions are NumPy's: forward ``X[k] = sum_n x[n] exp(-2 pi i k n / N)``; the
 unnormalised (``N * numpy.fft.ifft``), callers fold ``1/N`` into another step.
 
 Public helper: :func:`fft` (batched 1-D transforms of the last axis, used by the tests and as a
-stand-alone utility); the stage functions and :func:`twiddles` are what the correlation kernels use.
+stand-alone utility); the stage functions and :func:`twiddles` are what :mod:`.spectral` uses.
 """
 
 import contextlib
@@ -29,9 +29,11 @@ import functools
 import numpy as np
 import taichi as ti
 
-from ._backend import ensure_init
+from .._backend import ensure_init
+from .core import LANES, worker_count
 
-__all__ = ["fft", "twiddles", "stages_func", "inplace_func", "inplace_scratch", "inplace_order", "vector_codegen", "plan", "is_pow2", "next_pow2", "is_fft_size", "next_fft_size"]
+__all__ = ["fft", "twiddles", "stages_func", "inplace_func", "inplace_scratch", "inplace_order", "vector_codegen",
+           "plan", "is_pow2", "next_pow2", "is_fft_size", "next_fft_size"]
 
 
 _SIN60 = float(np.sin(np.pi / 3))
@@ -291,7 +293,7 @@ def inplace_scratch(workers, n, lanes):
 @functools.lru_cache(maxsize=None)
 def _inplace_kernel(n, inverse):
     run = inplace_func(n, inverse)
-    V = ti.types.vector(8, ti.f32)
+    V = ti.types.vector(LANES, ti.f32)
 
     @ti.kernel
     def k(S: ti.types.ndarray(dtype=V, ndim=1), twr: ti.types.ndarray(dtype=ti.f32, ndim=1),
@@ -303,15 +305,16 @@ def _inplace_kernel(n, inverse):
 
 
 def inplace_transform(x, inverse=False):
-    """Apply :func:`inplace_func` to ``x`` ``(n, 8)`` complex (8 sequences along axis 0); for tests.
+    """Apply :func:`inplace_func` to ``x`` ``(n, LANES)`` complex (``LANES`` sequences along axis 0);
+    for tests.
 
-    Returns the scratch's contents as complex ``(n, 8)``: the forward spectrum in
+    Returns the scratch's contents as complex ``(n, LANES)``: the forward spectrum in
     :func:`inplace_order`, or (inverse) ``n`` times the natural-order signal."""
     ensure_init()
     x = np.asarray(x, np.complex64)
     n = x.shape[0]
-    buf = np.concatenate([x.real, x.imag]).astype(np.float32)  # (2n, 8)
-    S = inplace_scratch(1, n, 8)
+    buf = np.concatenate([x.real, x.imag]).astype(np.float32)  # (2n, LANES)
+    S = inplace_scratch(1, n, LANES)
     S.from_numpy(buf)
     with vector_codegen():
         _inplace_kernel(n, bool(inverse))(S, *twiddles(n))
@@ -370,7 +373,7 @@ def vector_codegen():
     after each (it cannot tell that the store does not overwrite the kernel's argument buffer), so
     LLVM cannot merge them back into one SIMD store. With ``real_matrix_scalarize`` off a vector
     store into a vector-typed ndarray is one SIMD store: a radix-2 butterfly loop on 8 lanes ran
-    3.4x faster here. The setting is read when a kernel compiles, so it is switched only around
+    3.4x faster. The setting is read when a kernel compiles, so it is switched only around
     launches of kernels written for it (CPU only: they avoid vector casts from integer types,
     which crash that code path in 1.7.4).
     """
@@ -383,16 +386,7 @@ def vector_codegen():
         cfg.real_matrix_scalarize = old
 
 
-def workers_for(items):
-    """How many workers (scratch slots) a kernel over ``items`` work items uses on this arch."""
-    from ._backend import current_arch
-
-    if current_arch() == "cpu":
-        return max(1, min(items, 64))
-    return max(1, items)
-
-
-def fft(x, inverse=False, lanes=8):
+def fft(x, inverse=False, lanes=LANES):
     """Batched 1-D FFT along the last axis, in Taichi.
 
     Parameters
@@ -425,10 +419,10 @@ def fft(x, inverse=False, lanes=8):
         out = re + 1j * im
     else:
         groups = (rows + lanes - 1) // lanes
-        workers = workers_for(groups)
-        S = scratch(workers, n, lanes)
+        n_workers = worker_count(groups)
+        S = scratch(n_workers, n, lanes)
         twr, twi = twiddles(n)
-        _fft_kernel(n, lanes, bool(inverse))(re, im, S, twr, twi, rows, workers)
+        _fft_kernel(n, lanes, bool(inverse))(re, im, S, twr, twi, rows, n_workers)
         out = re + 1j * im
         if inverse:
             out /= n

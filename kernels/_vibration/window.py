@@ -1,7 +1,7 @@
 """Trailing moving max / min / range / mean over time as streaming Taichi kernels.
 
 Constant cost per frame whatever the window (streaming van Herk / Gil-Werman blocks, see
-:mod:`._vib_core`); the moving mean is recomputed from raw values every ``n`` frames, so it does not
+:mod:`.core`); the moving mean is recomputed from raw values every ``n`` frames, so it does not
 drift over long streams.
 """
 
@@ -11,9 +11,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
-from . import _vib_core as core
-from ._backend import ensure_init
-from ._validate import as_frames, check_state_shape, check_window
+from .._backend import ensure_init
+from .._validate import as_frames, check_state_shape, check_window
+from . import core
 
 __all__ = ["StreamWindowState", "move_max", "move_min", "move_range", "move_mean"]
 
@@ -61,7 +61,7 @@ def _window_kernel(mode, L, in_dtype):
                n: ti.i32, j0: ti.i32, fresh: ti.i32):
         for gi in range(frames.shape[1]):
             for t in range(frames.shape[0]):
-                j = (j0 + t) % n  # from t, not carried in a local (see _feature)
+                j = (j0 + t) % n  # from t, not carried in a local (see .feature)
                 x = ti.cast(frames[t, gi], ti.f32)
                 if fresh != 0 and t == 0:
                     if ti.static(mode == "mean"):

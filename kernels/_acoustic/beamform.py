@@ -1,9 +1,8 @@
 """Conventional frequency-domain beamforming (steered response power) in Taichi.
 
-Same signature and conventions as :mod:`vibrotrack.kernels._ref_acoustic` (Acoular's
-``BeamformerBase`` with ``PowerSpectra``; see that module's docstring for every formula). The block
-spectra come from NumPy's ``rfft``; the kernel does the sum over bins x blocks x microphones for
-every grid point.
+Same signature and conventions as the twin in :mod:`.reference` (Acoular's ``BeamformerBase``
+with ``PowerSpectra``; every formula is in :mod:`.contract`). The block spectra come from NumPy's
+``rfft``; the kernel does the sum over bins x blocks x microphones for every grid point.
 
 Formulation. Each frame's cross-spectral matrix of one block is rank one (``X X^H``), so
 ``h^H C h = |h^H X|**2`` and the map costs ``M`` complex multiply-adds per grid point, bin and block
@@ -15,17 +14,16 @@ computed in float64 on the host; the float32 recurrence drifts by less than ``n_
 relative (at most ~6e-5 for 513 bins; ~5e-6 measured), far inside the 1e-3 agreement with Acoular.
 A thread handles up to :data:`ROWS` frames (they share every phasor load and rotation) and, on the
 CPU, ``lanes`` neighbouring grid points as one vector; ``bench/acoustic.py`` measures the same kernel
-with one frame per thread (``rows=1``) beside it (README, "Beamformer").
+with one frame per thread (``rows=1``) beside it.
 """
-
 
 import functools
 
 import numpy as np
 import taichi as ti
 
-from . import _ref_acoustic as _ref
-from ._backend import current_arch, ensure_init
+from .._backend import current_arch, ensure_init
+from .contract import BeamformerBase, power_to_db
 
 __all__ = ["Beamformer", "beamform"]
 
@@ -104,7 +102,7 @@ def _srp_kernel(lanes, rows, r_diag, uniform_diag, single_block):
     return srp
 
 
-class Beamformer(_ref.Beamformer):
+class Beamformer(BeamformerBase):
     """Conventional frequency-domain beamformer on Taichi: signals to one power map per frame.
 
     Parameters are those of :class:`vibrotrack.kernels.reference.Beamformer` (same defaults and
@@ -237,7 +235,7 @@ class Beamformer(_ref.Beamformer):
         step = self.chunk * self.frame_size
         parts = [self._power_chunk(sig[s: s + step], tab) for s in range(0, n_t * self.frame_size, step)]
         maps = np.concatenate(parts, 0).astype(np.float32).reshape((n_t, *self.grid_shape))
-        return _ref.power_to_db(maps) if self.db else maps
+        return power_to_db(maps) if self.db else maps
 
     __call__ = process
 

@@ -1,4 +1,4 @@
-"""Shared Taichi building blocks of the vibration kernels (private).
+"""Taichi building blocks shared by the vibration kernels (:mod:`.iir`, :mod:`.window`, :mod:`.feature`).
 
 Layout
 ------
@@ -28,12 +28,10 @@ History before the first frame is "copies of the first value" (``mode="nearest"`
 state is a previous block made of that value.
 """
 
-
-
 import numpy as np
 import taichi as ti
 
-from . import _backend
+from .. import _backend
 
 #: Largest finite float32, used as "empty" for running max/min (fast-math code must not see inf).
 BIG = float(np.finfo(np.float32).max)
@@ -47,7 +45,7 @@ def lanes():
 
 def launch_frames():
     """Most frames one launch may walk: unlimited on CPU; 4096 elsewhere (lavapipe returned garbage
-    past ~26,000 time steps in one launch here, so long chunks are cut and the state carried)."""
+    past ~26,000 time steps in one launch, so long chunks are cut and the state carried)."""
     return None if _backend.current_arch() == "cpu" else 4096
 
 

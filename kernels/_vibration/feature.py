@@ -2,7 +2,7 @@
 
 Each thread owns ``L`` consecutive pixels (SIMD lanes) and walks the chunk in time doing the IIR,
 both trailing ranges, both trailing means, the ratio, the thresholds and its share of the per-frame
-reductions; see :mod:`._vib_core` for the layout and the window scheme. The per-frame count and
+reductions; see :mod:`.core` for the layout and the window scheme. The per-frame count and
 coordinate sums go into int32 partials per stripe of pixel groups (small enough never to overflow,
 summed in int64 by NumPy), the box into int32 atomic min/max; a group touches them only on frames
 where it holds a vibration pixel, so the reductions cost nothing on empty frames and never
@@ -10,9 +10,9 @@ serialise the threads.
 
 On CPU, ``process`` launches the fused kernel. On other archs it chains the per-stage kernels
 (:func:`sosfilt_frames`, :func:`move_range`, :func:`move_mean`) and reduces with NumPy: on Vulkan
-(Mesa lavapipe) the fused kernel lost map writes of pixels past the first 256 and gave empty
-results for float32 input in our tests, which we could not resolve in time; the numbers are the same
-contract either way (the tests check both paths against the twins).
+(Mesa lavapipe) the fused kernel loses the map writes of pixels past the first 256 and gives empty
+results for float32 input; the numbers are the same contract either way (the tests check both paths
+against the twins).
 """
 
 import functools
@@ -20,13 +20,15 @@ import functools
 import numpy as np
 import taichi as ti
 
-from . import _vib_core as core
-from ._backend import CPU_SPREAD, ensure_init
-from ._iir import sosfilt_frames_zi
-from ._ref_vibration import FeatureResult, _check_feature_args, _maps_wanted, settling_frames, warmup_frames
-from ._validate import as_frames, check_frame_size, check_stream_dtype
+from .. import _parallel
+from .._backend import ensure_init
+from . import core
+from .contract import FeatureResult, FeatureStream, feature_from_averages, maps_wanted
+from .iir import sosfilt_frames, sosfilt_frames_zi
+from .window import move_mean, move_range
 
-__all__ = ["VibrationFeature", "FeatureResult", "settling_frames", "warmup_frames"]
+__all__ = ["VibrationFeature"]
+
 
 def _int_k(dtype, nf):
     """Whether the kernel keeps K's window as integers (see ``INT_K`` in :func:`_feature_kernel`)."""
@@ -34,9 +36,9 @@ def _int_k(dtype, nf):
     return dtype != np.float32 and nf * np.iinfo(dtype).max < 2**24
 
 
-#: Pixels per thread of the fused CPU kernel: 8 float32 lanes (one AVX2 register) ran faster here
-#: than 16 (2241 vs 2152 frames/s at 512x512) and compiles in a third of the time (9 s vs 30 s).
-_LANES = 8
+#: Pixels per thread of the fused CPU kernel: 8 float32 lanes (one AVX2 register) ran faster than
+#: 16 (2241 vs 2152 frames/s at 512x512) and compiles in a third of the time (9 s vs 30 s).
+_FUSED_LANES = 8
 
 
 @functools.cache
@@ -45,8 +47,8 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
 
     Every window buffer lives in thread-local arrays for the whole chunk (copied in from and out to
     the state ndarrays once per chunk). Taichi 1.7.4 reloads an ndarray's data pointer and shape
-    after every store to any ndarray, which turns each 16-lane store into 16 scalar stores (measured
-    here: one ndarray vector store per frame cut a 14,000 frames/s loop at 512x512 to 4,000); stores
+    after every store to any ndarray, which turns each 16-lane store into 16 scalar stores (measured:
+    one ndarray vector store per frame cut a 14,000 frames/s loop at 512x512 to 4,000); stores
     to local arrays stay single SIMD stores. The raw window keeps the input's integer type (one
     16-byte register for 16 uint8 pixels, no NaN handling in max/min), and max/min are written as
     selects so LLVM emits plain vmaxps/vminps instead of NaN-aware ``maxnum`` sequences.
@@ -104,7 +106,7 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                 box: ti.types.ndarray(dtype=ti.i32, ndim=2),  # (T, 4): x0, y0, -x1, -y1 (all min)
                 map_slot: ti.types.ndarray(dtype=ti.i32, ndim=1),  # (T,) map index or -1
                 map_f: ti.types.ndarray(dtype=ti.f32, ndim=1)):  # flat (M, 3, G, L): K, G, ratio
-        spread = ti.max(1, CPU_SPREAD // n_g)  # small frames on every CPU thread (see CPU_SPREAD)
+        spread = _parallel.spread(n_g)  # small frames on every CPU thread
         for task in range(n_g * spread):
             if task % spread != 0:
                 continue
@@ -160,7 +162,7 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                         setr(bx, n0 + k, x)
                         setr(bg, k, g)
                         setr(bg, n0 + k, g)
-                # trailing extrema over n0 frames (van Herk blocks, see _vib_core)
+                # trailing extrema over n0 frames (van Herk blocks, see .core)
                 hx = vmax(pxmax, x)
                 lo_x = vmin(pxmin, x)
                 hg = vmax(pgmax, g)
@@ -294,7 +296,7 @@ def _padded_groups(frames, L, buf=None):
     The kernel reads one ``L``-pixel group from every frame of the chunk in turn. When a frame's size
     is a multiple of 4096 bytes (512x512 uint8, 640x480, ...) those reads all fall in the same few
     cache sets and can evict each other before the next group (the same cache lines) needs them:
-    measured here at 512x512, the same kernel ran from 1,900 to 2,550 frames/s between processes
+    measured at 512x512, the same kernel ran from 1,900 to 2,550 frames/s between processes
     without padding, and at a steady ~2,600 (kernel only) with it. A few padding groups per frame
     spread the reads over the sets; they are left uninitialised, since the kernel reads only the
     first ``G`` groups. ``buf`` (a previous return value of the same shape) is reused when given:
@@ -317,7 +319,7 @@ def _padded_groups(frames, L, buf=None):
     return buf
 
 
-class VibrationFeature:
+class VibrationFeature(FeatureStream):
     """Streaming vibration feature of the vibration paper (docs/method.md §1), one fused Taichi kernel per chunk.
 
     Per pixel: band-pass ``g`` of the brightness ``I``; ranges ``I_A``, ``g_A`` over the trailing
@@ -352,16 +354,9 @@ class VibrationFeature:
     """
 
     def __init__(self, sos, frame_shape, n0, nf, theta1, theta2, *, settle=None):
-        (self.sos, self.frame_shape, self.n0, self.nf,
-         self.theta1, self.theta2, self.settle) = _check_feature_args(sos, frame_shape, n0, nf, theta1, theta2, settle)
-        self.warmup = warmup_frames(self.n0, self.nf, self.settle)
+        super().__init__(sos, frame_shape, n0, nf, theta1, theta2, settle=settle)
         self._coef = core.sos_coefficients(self.sos)
-        self._state = None
-        self.reset()
-
-    def reset(self):
-        """Forget the stream: the next chunk starts a new one (state buffers are kept for reuse)."""
-        self.frames_seen = 0
+        self._state = None  # per-pixel state buffers, kept for reuse by the next stream
 
     def _allocate(self, L, dtype):
         H, W = self.frame_shape
@@ -393,14 +388,9 @@ class VibrationFeature:
     def _process_staged(self, frames, maps):
         """Non-CPU archs: the per-stage kernels chained, state carried, reductions by NumPy.
 
-        On Vulkan (lavapipe) the fused kernel lost map writes and float32-input results in this
-        project's tests; until that is understood the same numbers come from the per-stage kernels
-        (which pass every parity and chunking test there).
+        On Vulkan (lavapipe) the fused kernel loses map writes and float32-input results; the same
+        numbers come from the per-stage kernels (which pass every parity and chunking test there).
         """
-        from ._iir import sosfilt_frames
-        from ._ref_vibration import feature_from_averages
-        from ._window import move_mean, move_range
-
         T = frames.shape[0]
         first = self.frames_seen
         if first == 0:
@@ -428,10 +418,7 @@ class VibrationFeature:
         -------
         FeatureResult
         """
-        frames = as_frames(frames)
-        check_frame_size(frames, self.frame_shape)
-        check_stream_dtype(frames, self._stream_dtype if self.frames_seen else None)
-        self._stream_dtype = frames.dtype
+        frames = self._check_chunk(frames)
         arch = ensure_init()
         if arch != "cpu":
             return self._process_staged(frames, maps)
@@ -443,7 +430,7 @@ class VibrationFeature:
                       for name in ("frame", "count", "cx", "cy", "x0", "y0", "x1", "y1", "valid")}
             return FeatureResult(**merged, maps={k: v for r in parts for k, v in r.maps.items()})
         H, W = self.frame_shape
-        L = _LANES
+        L = _FUSED_LANES
         first = self.frames_seen
         if self._state is None or self._state["dtype"] != frames.dtype:
             self._allocate(L, frames.dtype)  # a new stream (the dtype check above) of another dtype
@@ -456,7 +443,7 @@ class VibrationFeature:
         fr = _padded_groups(frames, L, st.get("groups"))
         if fr.shape[1] != G:
             st["groups"] = fr  # our own padded buffer: reused by the next chunk of this size
-        want = _maps_wanted(maps, first, T)
+        want = maps_wanted(maps, first, T)
         slot = np.full(T, -1, np.int32)
         slot[want] = np.arange(len(want), dtype=np.int32)
         acc = np.zeros((T, st["n_stripes"], 3), np.int32)
