@@ -28,6 +28,15 @@ def _savefig(fig, path, dpi=80):
     return Path(path).name
 
 
+def _finish(fig, axes, title, path):
+    """Grid the ``axes``, title the figure, lay it out and save it."""
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return _savefig(fig, path)
+
+
 def sweep_figure(path, title, xs, xlabel, rows, size_key, size_label, expected=None, paper=None, logx=False):
     """(a) K, G and G/K against a sweep's setting, (b) the extracted size against the truth.
 
@@ -76,13 +85,10 @@ def sweep_figure(path, title, xs, xlabel, rows, size_key, size_label, expected=N
     b.set_ylabel(size_label)
     b.legend(fontsize=7)
     b.set_title(f"(b) {size_label}", fontsize=9)
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-        if logx:
-            ax.set_xscale("log")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return _savefig(fig, path)
+    if logx:
+        a.set_xscale("log")
+        b.set_xscale("log")
+    return _finish(fig, (a, b), title, path)
 
 
 def strip_figure(path, title, labels, maps_list):
@@ -162,11 +168,7 @@ def rotation_figure(path, rows, theta2, paper_band):
     b.set_ylabel("extracted pixels on the centre fan")
     b.legend(fontsize=7)
     b.set_title("(b) number of extracted pixels", fontsize=9)
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-    fig.suptitle("the vibration paper §3.5 (rotation speed, band selectivity), ours", fontsize=10)
-    fig.tight_layout()
-    return _savefig(fig, path)
+    return _finish(fig, (a, b), "the vibration paper §3.5 (rotation speed, band selectivity), ours", path)
 
 
 def moving_figure(path, title, rows, times, table, speed, mover):
@@ -215,11 +217,7 @@ def moving_figure(path, title, rows, times, table, speed, mover):
     b.legend(loc="upper left", fontsize=7)
     b2.legend(loc="upper right", fontsize=7)
     b.set_title("(b) number of extracted pixels and speed", fontsize=9)
-    for ax in (a, b):
-        ax.grid(alpha=0.3)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    return _savefig(fig, path)
+    return _finish(fig, (a, b), title, path)
 
 
 def trackers_figure(path, times, errors, boxes, truth, frame, lost_px):

@@ -60,10 +60,34 @@ def trimmed_centroid(xs, ys, half):
 class _Flight:
     """One rendered flight and what the feature found in it.
 
-    ``table`` is the localiser's per-frame table; ``stats`` the :func:`region_stats` on the
-    multicopter's box (+4 px) at every mapped frame; ``g_maps`` the ``G`` map and ``trimmed`` the
-    :func:`trimmed_centroid` of the vibration pixels (None where there are none) at each tracked
-    frame; ``panels`` the maps of the figure's frames.
+    Attributes
+    ----------
+    frames : ndarray (T, S, S)
+        Gray frames.
+    truth : dict
+        The scene's truth (``cx``, ``cy`` ``(T,)``, ``box`` ``(T, 4)`` as ``x0, y0, x1, y1``).
+    lag_s : float
+        The feature windows' lag (s).
+    times : ndarray (T,)
+        Frame times (s).
+    w0 : int
+        First valid frame (after the warm-up).
+    tstep : int
+        Frames between tracked frames.
+    track_frames : list of int
+        The frames the trackers see.
+    table : dict of ndarray (T,)
+        The localiser's per-frame table.
+    stats : dict
+        Frame -> :func:`region_stats` on the multicopter's box (+4 px), at every mapped frame.
+    g_maps : dict
+        Tracked frame -> its ``G`` map ``(S, S)`` float32.
+    trimmed : dict
+        Tracked frame -> :func:`trimmed_centroid` of its vibration pixels (None where there are none).
+    panels : dict
+        Frame -> ``{"I", "K", "G", "ratio", "V"}`` of the figure's frames.
+    feature_s : float
+        Time spent in the feature (s).
     """
 
     frames: np.ndarray
