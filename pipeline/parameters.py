@@ -13,13 +13,14 @@ twice gives the same result.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any, Callable
 
 from vibrotrack.pipeline.errors import InputError
 
 __all__ = ["Parameter", "parse_parameters", "number", "integer", "text", "flag", "integers", "names", "box",
-           "texts", "band_choice"]
+           "texts", "band_choice", "byte_size", "default_max_memory"]
 
 _TRUE = ("1", "true", "yes", "on", "y")
 _FALSE = ("0", "false", "no", "off", "n")
@@ -105,6 +106,47 @@ def box(value):
     if len(vals) != 4:
         raise ValueError(f"must be four numbers x,y,w,h; got {len(vals)} in {value!r}")
     return vals
+
+
+_UNITS = {"": 1, "b": 1, "k": 2**10, "kb": 2**10, "kib": 2**10, "m": 2**20, "mb": 2**20, "mib": 2**20,
+          "g": 2**30, "gb": 2**30, "gib": 2**30, "t": 2**40, "tb": 2**40, "tib": 2**40}
+
+
+def byte_size(value):
+    """A number of bytes (int), from a number or text with a binary unit (``"512M"``, ``"4GiB"``)."""
+    if isinstance(value, bool):
+        raise ValueError(f"must be a size in bytes (e.g. 512M, 4G); got {value!r}")
+    if isinstance(value, (int, float)):
+        num, unit = value, ""
+    else:
+        word = str(value).strip().lower()
+        digits = word.rstrip("kmgtib")
+        num, unit = digits.strip(), word[len(digits):]
+    try:
+        v = float(num) * _UNITS[unit]
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"must be a size in bytes (e.g. 512M, 4G); got {value!r}") from None
+    if not math.isfinite(v):
+        raise ValueError(f"must be a size in bytes (e.g. 512M, 4G); got {value!r}")
+    return int(v)
+
+
+def default_max_memory():
+    """A quarter of this machine's memory, or of the address-space limit (``ulimit -v``) when lower."""
+    total = None
+    try:
+        total = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, ValueError, OSError):
+        pass
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft != resource.RLIM_INFINITY and soft > 0:
+            total = soft if total is None else min(total, soft)
+    except (ImportError, ValueError, OSError):
+        pass
+    return int((total or 4 * 2**30) // 4)
 
 
 def band_choice(value):

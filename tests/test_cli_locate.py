@@ -118,7 +118,7 @@ def _bad_cases(tmp):
     (tmp / "corrupt.npy").write_bytes(b"\x93NUMPY\x01\x00garbage")
     (tmp / "junk.mp4").write_bytes(b"\x00\x01" * 64)
     (tmp / "empty").mkdir()
-    _fan_folder(tmp / "sizes", n=12, odd=7)
+    _fan_folder(tmp / "sizes", n=80, odd=7)  # both windows (18, 72 frames) fit in the clip
     np.save(tmp / "ok.npy", np.zeros((10, 8, 8), np.uint8))
     return {
         "missing": ([tmp / "missing.npy", "--fps", "2000"], "no such file"),
@@ -143,7 +143,7 @@ def test_bad_inputs_one_line_and_status(tmp_path, capsys):
 
 
 def test_source_breaking_midway_leaves_complete_outputs(tmp_path, capsys):
-    d = _fan_folder(tmp_path / "frames", n=40, corrupt=29)
+    d = _fan_folder(tmp_path / "frames", n=80, corrupt=29)
     out = tmp_path / "o"
     rc, _, err = run_cli(["locate", d, "--fps", "2000", *LOCATE, "--out", out, "--chunk", "8"], capsys)
     assert rc == 2
@@ -180,10 +180,10 @@ def test_synth_bad_arguments(tmp_path, capsys, argv, words):
 
 def test_locate_clip_shorter_than_warm_up_says_so(fan_npy, tmp_path, capsys):
     short = tmp_path / "short.npy"
-    np.save(short, np.load(fan_npy)[:40])
+    np.save(short, np.load(fan_npy)[:80])  # each window fits (18, 72 frames), the warm-up does not
     out = tmp_path / "run"
     rc, stdout, err = run_cli(["locate", short, *LOCATE, "--fps", 2000, "--out", out], capsys)
     assert rc == 0, err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["frames"] == 40 and summary["frames_valid"] == 0
-    assert "fewer than the" in summary["warning"] and "warning: the clip has 40 frames" in err
+    assert summary["frames"] == 80 and summary["frames_valid"] == 0
+    assert "fewer than the" in summary["warning"] and "warning: the clip has 80 frames" in err

@@ -3,19 +3,28 @@
 ``track.csv`` has the header ``frame,time_s,valid,count,cx,cy,x0,y0,x1,y1`` and one row per input
 frame: ``valid`` is 0/1, ``cx``/``cy`` (3 decimals) and the inclusive box ``x0..y1`` are empty where
 ``count`` is 0 or the frame is not valid (warm-up). Rows are flushed chunk by chunk, so a run that
-stops part-way leaves a complete file of the frames before the break.
+stops part-way leaves a complete file of the frames before the break; a write that fails (a full
+disk) truncates the file back to its last complete row and names the file.
+
+:class:`OutputFolder` makes a whole output folder consistent: a lock per folder, the files
+written into a staging folder ``OUT/.partial/`` and moved into place only when the run completes.
+A run that fails or is killed leaves the earlier complete result untouched (what it got to stays in
+``OUT/.partial/``, whole rows, until the next run on ``OUT``).
 """
 
 from __future__ import annotations
 
 import csv
+import errno
 import json
 import os
 import platform
+import shutil
 
 import numpy as np
 
-__all__ = ["TRACK_HEADER", "TrackWriter", "write_track", "read_track", "write_summary", "versions"]
+__all__ = ["TRACK_HEADER", "TrackWriter", "write_track", "read_track", "write_summary", "versions", "OutputFolder",
+           "repoint_paths", "LOCK_NAME", "STAGING_NAME"]
 
 #: The exact header of ``track.csv``.
 TRACK_HEADER = "frame,time_s,valid,count,cx,cy,x0,y0,x1,y1"
@@ -32,8 +41,22 @@ class TrackWriter:
     def __init__(self, path):
         self.path = os.fspath(path)
         self._fh = open(self.path, "w", encoding="utf-8", newline="")
-        self._fh.write(TRACK_HEADER + "\n")
+        self._good = 0  # bytes of the file up to its last complete row
         self.rows = 0
+        self._append(TRACK_HEADER + "\n")
+
+    def _append(self, text):
+        """Write and flush ``text`` (whole rows); on failure cut the file back to its last whole row."""
+        try:
+            self._fh.write(text)
+            self._fh.flush()
+        except OSError as exc:
+            self._fh = _abandon(self._fh)
+            with open(self.path, "r+b") as fh:
+                fh.truncate(self._good)
+            why = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+            raise OSError(exc.errno, f"cannot write {self.path}: {why}; it holds {self.rows} complete rows") from exc
+        self._good += len(text.encode("utf-8"))
 
     def write(self, table):
         lines = []
@@ -48,8 +71,7 @@ class TrackWriter:
                 row += [""] * 6
             lines.append(",".join(row))
         if lines:
-            self._fh.write("\n".join(lines) + "\n")
-            self._fh.flush()
+            self._append("\n".join(lines) + "\n")
         self.rows += len(lines)
 
     def __call__(self, table, frames=None):
@@ -66,6 +88,19 @@ class TrackWriter:
     def __exit__(self, *exc):
         self.close()
         return False
+
+
+def _abandon(fh):
+    """Close ``fh`` dropping what its buffer still holds (the disk refused it); returns ``None``."""
+    try:
+        os.close(fh.fileno())
+    except OSError:
+        pass
+    try:
+        fh.close()
+    except (OSError, ValueError):
+        pass
+    return None
 
 
 def write_track(path, table):
@@ -134,3 +169,164 @@ def write_summary(path, summary):
     with open(path, "w", encoding="utf-8") as fh:
         json.dump(_clean(summary), fh, indent=2, default=_default)
         fh.write("\n")
+
+
+#: Lock file of an output folder: the holder's PID.
+LOCK_NAME = ".vibrotrack.lock"
+#: Staging folder inside an output folder: the files of the run in progress.
+STAGING_NAME = ".partial"
+
+
+def repoint_paths(folder, old, new):
+    """Replace the path ``old`` by ``new`` in the JSON files under ``folder`` (as written and as
+    escaped in JSON): summaries name their outputs by path, written before they are moved."""
+    pairs = [(os.fspath(old), os.fspath(new))]
+    pairs.append((json.dumps(pairs[0][0])[1:-1], json.dumps(pairs[0][1])[1:-1]))
+    for root, _, files in os.walk(folder):
+        for name in files:
+            path = os.path.join(root, name)
+            if not name.endswith(".json") or os.path.getsize(path) > 16 << 20:
+                continue
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
+            new_text = text
+            for a, b in pairs:
+                new_text = new_text.replace(a, b)
+            if new_text != text:
+                with open(path, "w", encoding="utf-8") as fh:
+                    fh.write(new_text)
+
+
+def _pid_alive(pid):
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class OutputFolder:
+    """One run's writes into an output folder: locked, staged, and moved into place at the end.
+
+    ``with OutputFolder(out, names) as folder:`` creates ``out``, takes its lock
+    (``out/.vibrotrack.lock``, the holder's PID) and an empty staging folder ``out/.partial/``;
+    writers open :meth:`path` names there. :meth:`commit` moves every staged file into ``out``
+    (the old summaries first removed, the JSON files last, so that a folder is never a mix of two
+    runs with a summary that claims it whole) and removes the files among ``names`` that this run
+    did not write (figures of an earlier run). Leaving the block without :meth:`commit` keeps the
+    earlier result untouched and what this run wrote in ``out/.partial/`` (removed by the next run).
+
+    Parameters
+    ----------
+    out : str or path
+        The output folder.
+    names : iterable of str
+        Every file name the command can write into ``out``.
+
+    Raises
+    ------
+    InputError
+        ``out`` cannot be created, or another live process holds its lock (the message names its PID).
+    """
+
+    def __init__(self, out, names):
+        self.out = os.fspath(out)
+        self.names = tuple(names)
+        self.staging = os.path.join(self.out, STAGING_NAME)
+        self.lock = os.path.join(self.out, LOCK_NAME)
+        self.removed = []
+        self._held = False
+        self.committed = False
+
+    def __enter__(self):
+        from vibrotrack.pipeline.errors import InputError
+
+        try:
+            os.makedirs(self.out, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{self.out}: cannot create the output folder ({exc.strerror or exc})") from None
+        if not os.path.isdir(self.out):
+            raise InputError(f"{self.out}: cannot create the output folder (a file of that name exists)")
+        self._take_lock()
+        try:
+            shutil.rmtree(self.staging, ignore_errors=True)  # what a failed or killed run left
+            os.mkdir(self.staging)
+        except BaseException:
+            self._release()
+            raise
+        return self
+
+    def _take_lock(self):
+        from vibrotrack.pipeline.errors import InputError
+
+        for _ in range(2):
+            try:
+                fd = os.open(self.lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    with open(self.lock, encoding="utf-8") as fh:
+                        pid = int(fh.read().split()[0])
+                except (OSError, ValueError, IndexError):
+                    pid = None
+                if pid is not None and _pid_alive(pid):
+                    raise InputError(f"{self.out} is in use by another run (PID {pid}; lock {self.lock}): wait for "
+                                     "it to finish or choose another output folder") from None
+                try:  # the holder is dead: a killed run's lock
+                    os.remove(self.lock)
+                except FileNotFoundError:
+                    pass
+                continue
+            except OSError as exc:
+                raise InputError(f"{self.out}: cannot write the output folder ({exc.strerror or exc})") from None
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(f"{os.getpid()}\n")
+            self._held = True
+            return
+        raise InputError(f"{self.out}: another run took the lock {self.lock} at the same time")
+
+    def path(self, name):
+        """Where this run writes ``name`` (in the staging folder)."""
+        return os.path.join(self.staging, name)
+
+    def final(self, name):
+        """Where ``name`` lies once committed."""
+        return os.path.join(self.out, name)
+
+    def commit(self):
+        """Move the staged files into ``out``; remove the files of ``names`` this run did not write.
+
+        Returns
+        -------
+        list of str
+            The files removed (an earlier run's outputs this run does not write).
+        """
+        repoint_paths(self.staging, self.staging, self.out)
+        written = sorted(os.listdir(self.staging))
+        last = [n for n in written if n.endswith(".json")]
+        for n in self.names:  # the old summaries go first: a folder without one is incomplete
+            if n.endswith(".json") and os.path.lexists(self.final(n)):
+                os.remove(self.final(n))
+        for n in [n for n in written if n not in last] + last:
+            os.replace(self.path(n), self.final(n))
+        self.removed = []
+        for n in self.names:
+            if n not in written and os.path.lexists(self.final(n)) and not os.path.isdir(self.final(n)):
+                os.remove(self.final(n))
+                self.removed.append(self.final(n))
+        os.rmdir(self.staging)
+        self.committed = True
+        return self.removed
+
+    def _release(self):
+        if self._held:
+            try:
+                os.remove(self.lock)
+            except FileNotFoundError:
+                pass
+            self._held = False
+
+    def __exit__(self, *exc):
+        self._release()
+        return False

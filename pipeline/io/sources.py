@@ -206,7 +206,9 @@ class ArraySource(Source):
         self.dtype = np.float32 if (a.dtype == np.float64 or self.channels == 3) else a.dtype
         self.bit_depth = 16 if a.dtype == np.uint16 else 8
 
-    def _read(self, start, stop):
+    def _load(self, start, stop):
+        """Frames ``[start, stop)`` and the index of the first one holding NaN, inf or a value beyond
+        +-1e30 (float32 window sums overflow there), ``None`` when all are good."""
         try:
             x = np.asarray(self._a[start:stop])
         except (OSError, ValueError) as exc:
@@ -215,10 +217,31 @@ class ArraySource(Source):
             x = x[..., :3]
         if x.dtype == np.float64:
             x = x.astype(np.float32)
-        if x.dtype == np.float32 and not np.isfinite(x).all():
-            bad = start + int(np.argwhere(~np.isfinite(x))[0][0])
-            raise InputError(f"{self.path or 'array'}: frame {bad} holds NaN or inf")
+        bad = None
+        if x.dtype == np.float32:
+            ok = np.isfinite(x) & (np.abs(x) <= 1e30)
+            if not ok.all():
+                bad = int(np.argwhere(~ok)[0][0])
+        return x, bad
+
+    def _bad_frame(self, frame):
+        return InputError(f"{self.path or 'array'}: frame {frame} holds NaN, inf or a value beyond +-1e30")
+
+    def _read(self, start, stop):
+        x, bad = self._load(start, stop)
+        if bad is not None:
+            raise self._bad_frame(start + bad)
         return x
+
+    def _iter_native(self, size):
+        """Chunks in order; a bad frame ends the stream after the frames before it."""
+        for start in range(0, self.n_frames, size):
+            x, bad = self._load(start, min(self.n_frames, start + size))
+            if bad is not None:
+                if bad:
+                    yield start, x[:bad]
+                raise self._bad_frame(start + bad)
+            yield start, x
 
     def read(self, start=0, stop=None):
         stop = self.n_frames if stop is None else min(int(stop), self.n_frames)
@@ -475,6 +498,15 @@ def _open_npy(path, fps, gray):
     return ArraySource(a, fps if fps is not None else _sidecar_fps(path), gray, path=path)
 
 
+def _npz_fps(value, path):
+    """The frame rate an ``.npz`` stores as its ``fps`` member: one number."""
+    v = np.asarray(value)
+    if v.size != 1 or v.dtype.kind not in "iuf":
+        raise InputError(f"{path}: member 'fps' must be one number (frames per second); got {v.dtype} of shape "
+                         f"{v.shape}{f' ({v.item()!r})' if v.size == 1 else ''}")
+    return float(v.reshape(()))
+
+
 def _open_npz(path, fps, gray):
     import zipfile
 
@@ -491,7 +523,7 @@ def _open_npz(path, fps, gray):
     except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise InputError(f"{path}: member {key!r} is corrupt ({' '.join(str(exc).split())})") from None
     if fps is None:
-        fps = float(z["fps"]) if "fps" in keys else _sidecar_fps(path)
+        fps = _npz_fps(z["fps"], path) if "fps" in keys else _sidecar_fps(path)
     return ArraySource(a, fps, gray, path=path)
 
 

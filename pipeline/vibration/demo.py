@@ -9,6 +9,7 @@ is to the truth.
 
 from __future__ import annotations
 
+import json
 import os
 import time
 from dataclasses import dataclass
@@ -21,6 +22,8 @@ __all__ = ["DemoResult", "demo_to_folder"]
 
 #: Frame rate of the demo scene, frames per second.
 DEMO_FPS = 2000.0
+#: The scene files :func:`demo_to_folder` writes beside the localisation's.
+DEMO_SCENE_FILES = ("scene.npy", "scene.csv", "scene.json")
 
 
 @dataclass
@@ -83,9 +86,9 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
     DemoResult
     """
     from vibrotrack import kernels
-    from vibrotrack.pipeline.io.outputs import read_track, write_summary
+    from vibrotrack.pipeline.io.outputs import OutputFolder, read_track, write_summary
     from vibrotrack.pipeline.synth.hfr import fan_scene_defaults, render_fan_scene, write_scene
-    from vibrotrack.pipeline.vibration.folder import locate_to_folder
+    from vibrotrack.pipeline.vibration.folder import LOCATE_OUTPUTS, locate_to_folder
 
     if size < 64:
         raise InputError(f"size must be >= 64 pixels; got {size}")
@@ -93,24 +96,30 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
         raise InputError(f"duration must be > 0.1 s (the windows need ~0.06 s to fill); got {duration}")
     out = os.fspath(out)
     kernels.init(arch)
-    os.makedirs(out, exist_ok=True)
-    t0 = time.perf_counter()
-    fans = fan_scene_defaults((size, size))
-    fans[0].path = {"kind": "sine", "amplitude": (0.12 * size, 0.0), "period_s": 1.0}
-    scene = write_scene(os.path.join(out, "scene.npy"), render_fan_scene, size=(size, size), fps=DEMO_FPS,
-                        duration=duration, fans=fans, background="wallpaper", background_level=60.0, seed=0)
-    render_s = time.perf_counter() - t0
-    truth_tab = np.genfromtxt(scene["truth"], delimiter=",", names=True)
-    truth = {"time_s": truth_tab["frame"] / DEMO_FPS, "cx": truth_tab["cx"], "cy": truth_tab["cy"]}
-    located = locate_to_folder(scene["frames"], out, f0=110.0, half_width=10.0, t0=0.009, dtf=0.036, theta1=30.0,
-                               theta2=0.5, figures=True, video=video, truth=truth,
-                               title="demo: 37 rps fan, f0 = 110 +- 10 Hz", progress=False, arch=arch)
-    tab = read_track(located.paths["track"])  # the centroids as written (3 decimals)
-    det = tab["valid"] & (tab["count"] > 0)
-    err = np.hypot(tab["cx"][det] - truth["cx"][det], tab["cy"][det] - truth["cy"][det])
-    on_distractor = _frames_on(tab, det, [fans[1].center, fans[2].center])
-    median = float(np.median(err)) if err.size else None
-    located.summary["demo"] = {"render_s": render_s, "median_error_px": median,
-                               "frames_with_box_over_a_distractor": on_distractor}
-    write_summary(located.paths["summary"], located.summary)
+    with OutputFolder(out, LOCATE_OUTPUTS + DEMO_SCENE_FILES) as folder:
+        t0 = time.perf_counter()
+        fans = fan_scene_defaults((size, size))
+        fans[0].path = {"kind": "sine", "amplitude": (0.12 * size, 0.0), "period_s": 1.0}
+        scene = write_scene(folder.path("scene.npy"), render_fan_scene, size=(size, size), fps=DEMO_FPS,
+                            duration=duration, fans=fans, background="wallpaper", background_level=60.0, seed=0)
+        render_s = time.perf_counter() - t0
+        truth_tab = np.genfromtxt(scene["truth"], delimiter=",", names=True)
+        truth = {"time_s": truth_tab["frame"] / DEMO_FPS, "cx": truth_tab["cx"], "cy": truth_tab["cy"]}
+        located = locate_to_folder(scene["frames"], out, f0=110.0, half_width=10.0, t0=0.009, dtf=0.036,
+                                   theta1=30.0, theta2=0.5, figures=True, video=video, truth=truth,
+                                   title="demo: 37 rps fan, f0 = 110 +- 10 Hz", progress=False, arch=arch,
+                                   folder=folder)
+        tab = read_track(folder.path("track.csv"))  # the centroids as written (3 decimals)
+        det = tab["valid"] & (tab["count"] > 0)
+        err = np.hypot(tab["cx"][det] - truth["cx"][det], tab["cy"][det] - truth["cy"][det])
+        on_distractor = _frames_on(tab, det, [fans[1].center, fans[2].center])
+        median = float(np.median(err)) if err.size else None
+        located.summary["demo"] = {"render_s": render_s, "median_error_px": median,
+                                   "frames_with_box_over_a_distractor": on_distractor}
+        write_summary(folder.path("summary.json"), located.summary)
+        folder.commit()
+    with open(located.paths["summary"], encoding="utf-8") as fh:
+        located.summary = json.load(fh)  # the paths as committed
+    scene = {k: (folder.final(os.path.basename(v)) if k in ("frames", "truth", "params") else v)
+             for k, v in scene.items()}
     return DemoResult(out, scene, located, render_s, median, on_distractor)

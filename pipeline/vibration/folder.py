@@ -8,6 +8,13 @@ Writes ``OUT/track.csv`` (one row per input frame, :mod:`vibrotrack.pipeline.io.
 (``video=True``). When the source breaks part-way, ``track.csv`` holds every frame before the break,
 ``summary.json`` says where it stopped, and :class:`~vibrotrack.pipeline.errors.InputError` is
 raised naming the frames kept.
+
+Every parameter is checked and every writer opened before ``out`` is touched; the files are
+written into ``out/.partial/`` and moved into place when the run ends
+(:class:`~vibrotrack.pipeline.io.outputs.OutputFolder`), so a run that fails, is killed or fills
+the disk leaves the earlier result in ``out`` untouched, and a second run on the same ``out`` is
+refused while the first holds it. Chunks are sized so that the run stays within ``max_memory``
+bytes.
 """
 
 from __future__ import annotations
@@ -20,13 +27,20 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
-from vibrotrack.pipeline.parameters import Parameter, flag, integer, integers, number
+from vibrotrack.pipeline.io.cfa import BAYER_PATTERNS
+from vibrotrack.pipeline.parameters import (Parameter, byte_size, default_max_memory, flag, integer, integers, number,
+                                            text)
 
-__all__ = ["LOCATE_PARAMETERS", "LocateResult", "locate_to_folder", "default_map_frames"]
+__all__ = ["LOCATE_PARAMETERS", "LOCATE_OUTPUTS", "LocateResult", "locate_to_folder", "default_map_frames",
+           "memory_plan"]
+
+#: Every file :func:`locate_to_folder` can write into its output folder.
+LOCATE_OUTPUTS = ("track.csv", "summary.json", "overlay.mp4", "maps.png", "timeseries.png", "trajectory.png")
 
 #: The keyword parameters of :func:`locate_to_folder` that a command line or a manifest sets.
 LOCATE_PARAMETERS = {p.name: p for p in [
     Parameter("fps", number, None, "frame rate (needed for image folders and bare .npy; overrides the container's)"),
+    Parameter("bayer", text, None, "Bayer pattern of a raw colour MRAW whose header has none", choices=BAYER_PATTERNS),
     Parameter("f0", number, None, "centre of the pass band, Hz (flicker frequency)", required=True),
     Parameter("half_width", number, None, "half-width of the pass band, Hz", required=True),
     Parameter("order", integer, 2, "Butterworth order (default 2)"),
@@ -34,7 +48,9 @@ LOCATE_PARAMETERS = {p.name: p for p in [
     Parameter("dtf", number, None, "averaging window, s (default 4/f0)"),
     Parameter("theta1", number, 20.0, "amplitude threshold on K, gray levels (default 20)"),
     Parameter("theta2", number, 0.5, "threshold on G/K (default 0.5)"),
-    Parameter("chunk", integer, 256, "frames per chunk (default 256)"),
+    Parameter("chunk", integer, 256, "frames per chunk (default 256; fewer where max_memory needs)"),
+    Parameter("max_memory", byte_size, None, "memory the run may use, bytes or 512M / 4G (default a quarter of "
+                                             "this machine's memory)"),
     Parameter("maps", integers, None,
               "frames for the map figure, comma-separated (default: 5 frames spread over the input)"),
     Parameter("video", flag, False, "write OUT/overlay.mp4 with the detections"),
@@ -86,21 +102,86 @@ def _feature_impl():
     return f"{cls.__module__}.{cls.__name__}"
 
 
-def _writers(out, src, video, video_fps):
-    """``track.csv`` writer and, when asked, the overlay video; ``on_chunk`` feeds both."""
+def _writers(folder, src, video, video_fps):
+    """``track.csv`` writer and, when asked, the overlay video, in ``folder``'s staging folder."""
     from vibrotrack.pipeline.io.outputs import TrackWriter
 
-    track = TrackWriter(os.path.join(out, "track.csv"))
+    track = TrackWriter(folder.path("track.csv"))
     overlay = None
     if video:
         from vibrotrack.pipeline.vibration.figures import OverlayVideo
 
         try:
-            overlay = OverlayVideo(os.path.join(out, "overlay.mp4"), src.frame_shape, fps=video_fps)
+            overlay = OverlayVideo(folder.path("overlay.mp4"), src.frame_shape, fps=video_fps)
         except BaseException:
             track.close()
             raise
     return track, overlay
+
+
+#: Float32 arrays per pixel a chunk frame holds while it is processed (input, filter output, windows).
+_CHUNK_ARRAYS = 6
+#: Float32 arrays per pixel per window frame the feature keeps between chunks.
+_STATE_ARRAYS = 2
+
+
+def memory_plan(loc, frame_shape, itemsize, chunk, max_memory):
+    """The chunk (frames) that keeps the localiser within ``max_memory`` bytes.
+
+    Parameters
+    ----------
+    loc : VibrationLocalizer
+    frame_shape : (H, W)
+    itemsize : int
+        Bytes per pixel of the source's frames.
+    chunk : int
+        Frames per chunk asked for.
+    max_memory : int
+        Bytes.
+
+    Returns
+    -------
+    int
+        ``min(chunk, what fits)``: the window state (``n0 + nf`` frames of float32, a few arrays)
+        plus ``chunk`` frames in flight.
+
+    Raises
+    ------
+    InputError
+        Not even one frame fits; the message gives the numbers.
+    """
+    pixels = int(frame_shape[0]) * int(frame_shape[1])
+    state = _STATE_ARRAYS * 4 * pixels * (loc.n0 + loc.nf)
+    per_frame = pixels * (int(itemsize) + 4 * _CHUNK_ARRAYS)
+    fits = (int(max_memory) - state) // per_frame
+    if fits < 1:
+        raise InputError(
+            f"frames of {frame_shape[1]}x{frame_shape[0]} with windows n0 = {loc.n0} and nf = {loc.nf} frames need "
+            f"about {(state + per_frame) / 2**20:.0f} MiB; max_memory is {int(max_memory) / 2**20:.0f} MiB "
+            "(raise max_memory, shorten t0 / dtf, or crop the frames)")
+    return int(min(chunk, fits))
+
+
+def _check_windows(loc, src, source):
+    """Refuse windows longer than the clip (they would never fill)."""
+    n = src.n_frames
+    if n is None:
+        return
+    for name, frames, seconds in (("t0", loc.n0, loc.t0), ("dtf", loc.nf, loc.dtf)):
+        if frames > n:
+            raise InputError(f"{source}: {name} = {seconds:g} s is {frames} frames at {loc.fps:g} fps, longer than "
+                             f"the clip ({n} frames, {n / loc.fps:g} s); shorten {name} or give a longer clip")
+
+
+def _range_hint(frames, theta1, dtype):
+    """A warning when float frames span less than ``theta1`` (gray levels): nothing can pass it."""
+    if np.dtype(dtype).kind != "f" or not frames.size:
+        return None
+    lo, hi = float(frames.min()), float(frames.max())
+    if hi - lo >= theta1:
+        return None
+    return (f"the frames are {np.dtype(dtype).name} from {lo:g} to {hi:g}, a range smaller than theta1 = {theta1:g} "
+            "(an amplitude in gray levels): no pixel can be detected; scale the frames to 0..255 or lower theta1")
 
 
 def _run_summary(result, loc, broke, wall):
@@ -126,9 +207,9 @@ def _run_summary(result, loc, broke, wall):
     }
 
 
-def locate_to_folder(source, out, *, fps=None, f0, half_width, order=2, t0=None, dtf=None, theta1=20.0,
-                     theta2=0.5, chunk=256, maps=None, video=False, video_fps=30.0, figures=False, progress=None,
-                     arch=None, truth=None, title=None):
+def locate_to_folder(source, out, *, fps=None, bayer=None, f0, half_width, order=2, t0=None, dtf=None, theta1=20.0,
+                     theta2=0.5, chunk=256, max_memory=None, maps=None, video=False, video_fps=30.0, figures=False,
+                     progress=None, arch=None, truth=None, title=None, folder=None):
     """Run the localiser on ``source`` and write ``out/track.csv``, ``out/summary.json`` (+ figures, video).
 
     Parameters
@@ -140,8 +221,12 @@ def locate_to_folder(source, out, *, fps=None, f0, half_width, order=2, t0=None,
     fps, f0, half_width, order, t0, dtf, theta1, theta2
         :class:`~vibrotrack.pipeline.vibration.localizer.VibrationLocalizer`'s parameters
         (``fps`` overrides the source's frame rate).
+    bayer : {"RGGB", "BGGR", "GRBG", "GBRG"}, optional
+        Mosaic pattern of a raw colour MRAW recording whose header lacks it.
     chunk : int
-        Frames per chunk.
+        Frames per chunk (at most; :func:`memory_plan` lowers it to fit ``max_memory``).
+    max_memory : int or str, optional
+        Bytes the run may use (``"4G"`` works too); default a quarter of the machine's memory.
     maps : list of int or str, optional
         Frames for the map figure (``"210,259"`` works too); default five frames spread over the
         input when ``figures``.
@@ -158,6 +243,9 @@ def locate_to_folder(source, out, *, fps=None, f0, half_width, order=2, t0=None,
         ``{"time_s", "cx", "cy"}`` arrays drawn in the figures.
     title : str, optional
         Title of the figures.
+    folder : OutputFolder, optional
+        An open :class:`~vibrotrack.pipeline.io.outputs.OutputFolder` on ``out`` to write into
+        (its owner commits it); default one of this call's own.
 
     Returns
     -------
@@ -166,73 +254,118 @@ def locate_to_folder(source, out, *, fps=None, f0, half_width, order=2, t0=None,
     Raises
     ------
     InputError
-        Bad input or parameters, before anything is written; or the source broke part-way, after
-        ``track.csv`` and ``summary.json`` were completed with the frames before the break.
+        Bad input or parameters, before anything is written; ``out`` held by another run; or the
+        source broke part-way, after ``track.csv`` and ``summary.json`` were completed with the
+        frames before the break.
+    OSError
+        A write failed (a full disk): the earlier result in ``out`` is untouched, the message
+        names the file.
 
     Warns
     -----
     UserWarning
-        What the source's reader warned about; a clip shorter than the warm-up (also in the summary).
+        What the source's reader warned about; a clip shorter than the warm-up, float frames whose
+        range is below ``theta1`` (also in the summary).
     """
     from vibrotrack import kernels
-    from vibrotrack.pipeline.io.outputs import write_summary
+    from vibrotrack.pipeline.io.outputs import OutputFolder
     from vibrotrack.pipeline.io.sources import open_source
-    from vibrotrack.pipeline.vibration.localizer import SourceBroke, VibrationLocalizer
+    from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
 
     out = os.fspath(out)
     if maps is not None:
         maps = LOCATE_PARAMETERS["maps"].convert(maps)
-    src = open_source(source, fps=fps)
+    chunk = _positive("chunk", chunk, integer)
+    video_fps = _positive("video_fps", video_fps, number)
+    max_memory = default_max_memory() if max_memory is None else _positive("max_memory", max_memory, byte_size)
+    src = open_source(source, fps=fps, bayer=bayer)
     try:
         if src.fps is None:
             raise InputError(f"{source}: the frame rate is not known for this input; give it with fps")
         loc = VibrationLocalizer(src.fps, f0, half_width, order=order, t0=t0, dtf=dtf, theta1=theta1, theta2=theta2)
-        os.makedirs(out, exist_ok=True)
-        if not os.path.isdir(out):
-            raise InputError(f"{out}: cannot create the output folder")
+        _check_windows(loc, src, source)
+        chunk = memory_plan(loc, src.frame_shape, np.dtype(src.dtype).itemsize, chunk, max_memory)
         kernels.init(arch)  # after the checks above: bad input is reported without starting Taichi
         if maps is None and figures:
             maps = default_map_frames(src.n_frames, loc.warmup_frames())
-        track, overlay = _writers(out, src, video, video_fps)
-
-        def on_chunk(tab, frames):
-            track.write(tab)
-            if overlay is not None:
-                overlay.write(tab, frames)
-
-        paths = {"track": track.path}
-        t_start = time.perf_counter()
-        broke = None
-        try:
-            result = loc.run(src, chunk=chunk, maps=maps, progress=progress, on_chunk=on_chunk)
-        except SourceBroke as exc:
-            broke = exc
-            result = exc.result
-        finally:
-            track.close()
-            if overlay is not None:
-                overlay.close()
-        summary = {"input": src.describe(), "parameters": loc.parameters(), "outputs": paths,
-                   **_run_summary(result, loc, broke, time.perf_counter() - t_start)}
-        if overlay is not None:
-            paths["video"] = overlay.path
-        if broke is None and result.n_frames and summary["frames_valid"] == 0:
-            # the windows never filled: every row of track.csv is a warm-up row
-            summary["warning"] = (f"the clip has {result.n_frames} frames, fewer than the {loc.warmup_frames()} "
-                                  f"frames of warm-up these parameters need (filter settling + n0 + nf - 1): "
-                                  f"no frame could be evaluated; record longer or shorten dtf / widen the band")
-            warnings.warn(summary["warning"], stacklevel=2)
-        if figures and broke is None:
-            from vibrotrack.pipeline.vibration.figures import write_figures
-
-            paths["figures"] = write_figures(result, out, loc.fps, truth=truth, title=title)
-            if result.maps_missing:
-                summary["maps_missing"] = result.maps_missing
-        summary_path = os.path.join(out, "summary.json")
-        write_summary(summary_path, summary)
-        if broke is not None:
-            held = f"frames 0..{result.n_frames - 1}" if result.n_frames else "no frames"
-            raise InputError(f"{broke} — {track.path} holds {held}")
-        return LocateResult(out, {**paths, "summary": summary_path}, summary, result)
+        run = dict(chunk=chunk, maps=maps, video=video, video_fps=video_fps, figures=figures, progress=progress,
+                   truth=truth, title=title)
+        if folder is not None:
+            return _locate(src, loc, folder, **run)
+        with OutputFolder(out, LOCATE_OUTPUTS) as own:
+            res = _locate(src, loc, own, **run)
+            own.commit()
+        _raise_if_broke(res)
+        return res
     finally:
         src.close()
+
+
+def _positive(name, value, parse):
+    try:
+        v = parse(value)
+    except ValueError as exc:
+        raise InputError(f"{name} {exc}") from None
+    if not v > 0:
+        raise InputError(f"{name} must be > 0; got {value!r}")
+    return v
+
+
+def _raise_if_broke(res):
+    """After the commit: a source that broke part-way is an error naming what was kept."""
+    if res.summary["complete"]:
+        return
+    n = res.summary["frames"]
+    held = f"frames 0..{n - 1}" if n else "no frames"
+    raise InputError(f"{res.summary['error']} — {res.paths['track']} holds {held}")
+
+
+def _locate(src, loc, folder, *, chunk, maps, video, video_fps, figures, progress, truth, title):
+    """Run ``loc`` on ``src`` into ``folder``'s staging files; the result names the final paths."""
+    from vibrotrack.pipeline.io.outputs import write_summary
+    from vibrotrack.pipeline.vibration.localizer import SourceBroke
+
+    track, overlay = _writers(folder, src, video, video_fps)
+    hints = []
+
+    def on_chunk(tab, frames):
+        if not hints:
+            hints.append(_range_hint(frames, loc.theta1, src.dtype))
+        track.write(tab)
+        if overlay is not None:
+            overlay.write(tab, frames)
+
+    paths = {"track": folder.final("track.csv")}
+    t_start = time.perf_counter()
+    broke = None
+    try:
+        result = loc.run(src, chunk=chunk, maps=maps, progress=progress, on_chunk=on_chunk)
+    except SourceBroke as exc:
+        broke = exc
+        result = exc.result
+    finally:
+        track.close()
+        if overlay is not None:
+            overlay.close()
+    summary = {"input": src.describe(), "parameters": {**loc.parameters(), "chunk": chunk}, "outputs": paths,
+               **_run_summary(result, loc, broke, time.perf_counter() - t_start)}
+    if overlay is not None:
+        paths["video"] = folder.final("overlay.mp4")
+    if broke is None and result.n_frames and summary["frames_valid"] == 0:
+        # the windows never filled: every row of track.csv is a warm-up row
+        summary["warning"] = (f"the clip has {result.n_frames} frames, fewer than the {loc.warmup_frames()} "
+                              f"frames of warm-up these parameters need (filter settling + n0 + nf - 1): "
+                              f"no frame could be evaluated; record longer or shorten dtf / widen the band")
+        warnings.warn(summary["warning"], stacklevel=3)
+    if hints and hints[0]:
+        summary["dtype_hint"] = hints[0]
+        warnings.warn(hints[0], stacklevel=3)
+    if figures and broke is None:
+        from vibrotrack.pipeline.vibration.figures import write_figures
+
+        written = write_figures(result, folder.staging, loc.fps, truth=truth, title=title)
+        paths["figures"] = [folder.final(os.path.basename(p)) for p in written]
+        if result.maps_missing:
+            summary["maps_missing"] = result.maps_missing
+    write_summary(folder.path("summary.json"), summary)
+    return LocateResult(folder.out, {**paths, "summary": folder.final("summary.json")}, summary, result)
