@@ -21,12 +21,19 @@ Writes into ``out``:
   ``precision.png`` (with ground truth) and ``weights.png`` (fusion);
 * with ``video``: ``overlay.mp4`` (fused box red, visible blue, acoustic yellow, truth green, the
   acoustic map blended in).
+
+Every parameter and input is checked and the video writer opened before ``out`` is touched; the
+files are written into ``out/.partial/`` and moved into place at the end
+(:class:`~vibrotrack.pipeline.io.outputs.OutputFolder`): a run that fails or is killed leaves the
+earlier result untouched, a second run on the same ``out`` is refused while the first holds it, and
+files of an earlier run this one does not write (figures, ``boxes_NAME.txt``) are removed.
 """
 
 from __future__ import annotations
 
 import csv
 import json
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,10 +41,15 @@ from pathlib import Path
 import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.io.cfa import BAYER_PATTERNS
 from vibrotrack.pipeline.parameters import (Parameter, band_choice, box, flag, integer, names, number, text,
                                             texts)
 
-__all__ = ["TRACK_PARAMETERS", "TrackResult", "track_to_folder", "write_frames_csv"]
+__all__ = ["TRACK_PARAMETERS", "TRACK_OUTPUTS", "TrackResult", "track_to_folder", "write_frames_csv"]
+
+#: Every file :func:`track_to_folder` can write into its output folder (patterns).
+TRACK_OUTPUTS = ("boxes.txt", "frames.csv", "metrics.json", "boxes_*.txt", "overlay.mp4", "weights.png",
+                 "error_per_frame.png", "fmv_per_frame.png", "success.png", "precision.png")
 
 #: The keyword parameters of :func:`track_to_folder` that a command line or a manifest sets.
 TRACK_PARAMETERS = {p.name: p for p in [
@@ -63,6 +75,8 @@ TRACK_PARAMETERS = {p.name: p for p in [
                                    "START refer to it); default 0"),
     Parameter("frames", integer, None, "track only N frames"),
     Parameter("fps", number, None, "visible frame rate (overrides the container's)"),
+    Parameter("bayer", text, None, "Bayer pattern of a raw colour MRAW visible video whose header has none",
+              choices=BAYER_PATTERNS),
     Parameter("audio_fps", number, None, "acoustic frame rate (e.g. 12)"),
     Parameter("vibration_fps", number, None, "frame rate of the vibration streams"),
     Parameter("audio_key", text, None, ".npz array name, or IIT variable Beam/MFCC"),
@@ -175,12 +189,12 @@ def _check_counts(frames, start, chunk):
         raise InputError(f"chunk must be >= 1; got {chunk}")
 
 
-def _open_visible(visible, fps):
+def _open_visible(visible, fps, bayer):
     """The visible source (RGB) with a known length: a container that does not say how long it is
     is decoded whole."""
     from vibrotrack.pipeline.io.sources import open_source
 
-    src = open_source(visible, fps=fps, gray=False)
+    src = open_source(visible, fps=fps, gray=False, bayer=bayer)
     if src.n_frames is None:
         frames = src.read()
         fps = src.fps
@@ -189,8 +203,8 @@ def _open_visible(visible, fps):
     return src
 
 
-def _aligned_streams(visible, src, n, arch, *, audio, audio_fps, audio_key, audio_bands, audio_flip, vibration,
-                     vibration_fps, vibration_f0, vibration_hw, vibration_map, time_interp, stretch):
+def _aligned_streams(visible, src, n, arch, *, bayer, audio, audio_fps, audio_key, audio_bands, audio_flip,
+                     vibration, vibration_fps, vibration_f0, vibration_hw, vibration_map, time_interp, stretch):
     """Map streams (name -> AlignedStream) on the visible video's frames ``0 .. n - 1``."""
     from vibrotrack.pipeline.fusion.alignment import AlignedStream
     from vibrotrack.pipeline.io.maps import load_maps
@@ -218,7 +232,7 @@ def _aligned_streams(visible, src, n, arch, *, audio, audio_fps, audio_key, audi
             raise InputError("the vibration map needs the visible video's frame rate: give fps")
         loc = VibrationLocalizer(src.fps, vibration_f0, vibration_hw)
         kernels.init(arch)
-        with open_source(visible, fps=src.fps, gray=True) as gsrc:
+        with open_source(visible, fps=src.fps, gray=True, bayer=bayer) as gsrc:
             stream = vibration_maps(gsrc, loc, which=vibration_map, n_frames=n)
         nm = "vibration" if "vibration" not in aligned else "vibration_hfr"
         aligned[nm] = AlignedStream(stream, shape, n, src.fps, interp=time_interp, name=nm)
@@ -322,10 +336,44 @@ def _write_figures(out, main, fused, metrics):
     return [str(p) for p in written]
 
 
+def _write_results(folder, paths, chosen, steps, times, start, gt, figures, init_box, fuse, elapsed):
+    """Boxes, ``frames.csv``, metrics and figures into ``folder``'s staging folder; ``paths`` gets
+    their final paths. Returns the report and the boxes per tracker."""
+    from vibrotrack.pipeline.fusion.metrics import box_metrics
+    from vibrotrack.pipeline.fusion.trackers import FusionStep
+    from vibrotrack.pipeline.io.boxes import write_boxes
+
+    primary = chosen[0]
+    main = steps[primary]
+    fused = isinstance(main[0], FusionStep)
+    boxes = _all_boxes(chosen, steps, fused)
+    written = {"boxes": "boxes.txt", "frames": "frames.csv", **{f"boxes_{nm}": f"boxes_{nm}.txt" for nm in chosen[1:]}}
+    write_boxes(folder.path("boxes.txt"), boxes[primary])
+    write_frames_csv(folder.path("frames.csv"), main, times, fused, start)
+    for nm in chosen[1:]:
+        write_boxes(folder.path(f"boxes_{nm}.txt"), boxes[nm])
+    report = {"tracker": primary, "frames": len(main), "seconds": elapsed,
+              "frames_per_second": len(main) / elapsed if elapsed > 0 else None,
+              "modalities": fuse if primary == "fusion" else ["visible"], "init": init_box, "start": start}
+    metrics = {}
+    if gt is not None:
+        metrics = {nm: box_metrics(b, gt) for nm, b in boxes.items()}
+        report["metrics"] = metrics[primary].summary()
+        report["others"] = {nm: m.summary() for nm, m in metrics.items() if nm != primary}
+        written["metrics"] = "metrics.json"
+        Path(folder.path("metrics.json")).write_text(json.dumps(report, indent=2))
+    paths.update({k: folder.final(v) for k, v in written.items()})
+    if figures:
+        paths["figures"] = [folder.final(Path(p).name)
+                            for p in _write_figures(Path(folder.staging), main, fused, metrics)]
+    return report, boxes
+
+
 def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f0=None, vibration_hw=None,
                     vibration_map="ratio", groundtruth=None, tracker="fusion", compare=(), modalities=None,
-                    video=False, figures=False, start=0, frames=None, fps=None, audio_fps=None, vibration_fps=None,
-                    audio_key=None, audio_bands=None, audio_flip=None, time_interp="linear", stretch=False, gate=True,
+                    video=False, figures=False, start=0, frames=None, fps=None, bayer=None, audio_fps=None,
+                    vibration_fps=None, audio_key=None, audio_bands=None, audio_flip=None, time_interp="linear",
+                    stretch=False, gate=True,
                     template_update="fixed", update_threshold=0.8, update_rate=1.0, feedback=False,
                     search_radius=None, scale=1.0, audio_scale=None, particles=200, seed=0, chunk=32, arch=None):
     """Track a target from ``init`` through ``visible`` (and map streams) and write ``out`` (module docstring).
@@ -359,6 +407,8 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
         Track from frame ``start``, at most ``frames`` frames.
     fps : float, optional
         Visible frame rate (overrides the container's).
+    bayer : {"RGGB", "BGGR", "GRBG", "GBRG"}, optional
+        Mosaic pattern of a raw colour MRAW visible video whose header lacks it.
     time_interp, stretch
         How map streams are resampled onto the video's frames
         (:class:`~vibrotrack.pipeline.fusion.alignment.AlignedStream`).
@@ -381,13 +431,12 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
     Raises
     ------
     InputError
-        Bad input or parameters, before the output folder is written.
+        Bad input or parameters, before the output folder is written; ``out`` held by another run.
     """
     from vibrotrack import kernels
-    from vibrotrack.pipeline.fusion.metrics import box_metrics
     from vibrotrack.pipeline.fusion.run import track_streams
-    from vibrotrack.pipeline.fusion.trackers import FusionStep, check_box
-    from vibrotrack.pipeline.io.boxes import write_boxes
+    from vibrotrack.pipeline.fusion.trackers import check_box
+    from vibrotrack.pipeline.io.outputs import OutputFolder
 
     init_box = box(init)
     chosen = _tracker_names(tracker, compare)
@@ -397,7 +446,7 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
     out = Path(out)
     primary = chosen[0]
 
-    src = _open_visible(visible, fps)
+    src = _open_visible(visible, fps, bayer)
     try:
         n = int(src.n_frames)
         start = int(start)
@@ -408,9 +457,10 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
         H, W = src.frame_shape[:2]
         init_box = list(check_box(init_box, (H, W), name="init box"))
         aligned = _aligned_streams(
-            visible, src, n, arch, audio=audio, audio_fps=audio_fps, audio_key=audio_key, audio_bands=audio_bands,
-            audio_flip=audio_flip, vibration=vibration, vibration_fps=vibration_fps, vibration_f0=vibration_f0,
-            vibration_hw=vibration_hw, vibration_map=vibration_map, time_interp=time_interp, stretch=stretch)
+            visible, src, n, arch, bayer=bayer, audio=audio, audio_fps=audio_fps, audio_key=audio_key,
+            audio_bands=audio_bands, audio_flip=audio_flip, vibration=vibration, vibration_fps=vibration_fps,
+            vibration_f0=vibration_f0, vibration_hw=vibration_hw, vibration_map=vibration_map,
+            time_interp=time_interp, stretch=stretch)
         fuse = _fused_modalities(modalities, ["visible", *aligned])
         gt = _ground_truth(groundtruth, n, start)
         matching = dict(gate=gate, update=template_update, update_threshold=update_threshold,
@@ -418,45 +468,27 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
         trackers = _tracker_factories(chosen, init_box, fuse, matching, audio_scale, bool(audio),
                                       dict(n_particles=particles, seed=seed))
 
-        out.mkdir(parents=True, exist_ok=True)
-        paths = {}
-        writer = on_frame = None
-        if video:
-            writer, on_frame = _overlay(out / "overlay.mp4", src.fps, (H, W), primary, gt, start)
-        t0 = time.perf_counter()
-        try:
-            steps, times = track_streams(src, aligned, init_box, trackers, n, chunk=chunk, on_frame=on_frame,
-                                         start=start)
-        finally:
+        if video and not (src.fps and src.fps > 0):
+            raise InputError(f"{visible}: the overlay video needs the visible frame rate: give fps")
+        with OutputFolder(out, TRACK_OUTPUTS) as folder:
+            stage = Path(folder.staging)
+            paths = {}
+            writer = on_frame = None
+            if video:
+                writer, on_frame = _overlay(stage / "overlay.mp4", src.fps, (H, W), primary, gt, start)
+            t0 = time.perf_counter()
+            try:
+                steps, times = track_streams(src, aligned, init_box, trackers, n, chunk=chunk, on_frame=on_frame,
+                                             start=start)
+            finally:
+                if writer is not None:
+                    writer.close()
+            elapsed = time.perf_counter() - t0
             if writer is not None:
-                writer.close()
-        elapsed = time.perf_counter() - t0
-        if writer is not None:
-            paths["video"] = str(out / "overlay.mp4")
+                paths["video"] = folder.final("overlay.mp4")
+            report, boxes = _write_results(folder, paths, chosen, steps, times, start, gt, figures, init_box, fuse,
+                                           elapsed)
+            folder.commit()
     finally:
         src.close()
-
-    main = steps[primary]
-    fused = isinstance(main[0], FusionStep)
-    boxes = _all_boxes(chosen, steps, fused)
-    paths["boxes"] = str(out / "boxes.txt")
-    write_boxes(paths["boxes"], boxes[primary])
-    paths["frames"] = str(out / "frames.csv")
-    write_frames_csv(paths["frames"], main, times, fused, start)
-    for nm in chosen[1:]:
-        paths[f"boxes_{nm}"] = str(out / f"boxes_{nm}.txt")
-        write_boxes(paths[f"boxes_{nm}"], boxes[nm])
-
-    report = {"tracker": primary, "frames": len(main), "seconds": elapsed,
-              "frames_per_second": len(main) / elapsed if elapsed > 0 else None,
-              "modalities": fuse if primary == "fusion" else ["visible"], "init": init_box, "start": start}
-    metrics = {}
-    if gt is not None:
-        metrics = {nm: box_metrics(b, gt) for nm, b in boxes.items()}
-        report["metrics"] = metrics[primary].summary()
-        report["others"] = {nm: m.summary() for nm, m in metrics.items() if nm != primary}
-        paths["metrics"] = str(out / "metrics.json")
-        Path(paths["metrics"]).write_text(json.dumps(report, indent=2))
-    if figures:
-        paths["figures"] = _write_figures(out, main, fused, metrics)
-    return TrackResult(str(out), paths, report, boxes)
+    return TrackResult(os.fspath(out), paths, report, boxes)

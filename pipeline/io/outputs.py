@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import csv
 import errno
+import fnmatch
 import json
 import os
 import platform
@@ -223,7 +224,8 @@ class OutputFolder:
     out : str or path
         The output folder.
     names : iterable of str
-        Every file name the command can write into ``out``.
+        Every file name the command can write into ``out`` (glob patterns such as ``boxes_*.txt``
+        allowed).
 
     Raises
     ------
@@ -305,14 +307,15 @@ class OutputFolder:
         repoint_paths(self.staging, self.staging, self.out)
         written = sorted(os.listdir(self.staging))
         last = [n for n in written if n.endswith(".json")]
-        for n in self.names:  # the old summaries go first: a folder without one is incomplete
-            if n.endswith(".json") and os.path.lexists(self.final(n)):
+        for n in os.listdir(self.out):  # the old summaries go first: a folder without one is incomplete
+            if n.endswith(".json") and any(fnmatch.fnmatchcase(n, p) for p in self.names):
                 os.remove(self.final(n))
         for n in [n for n in written if n not in last] + last:
             os.replace(self.path(n), self.final(n))
         self.removed = []
-        for n in self.names:
-            if n not in written and os.path.lexists(self.final(n)) and not os.path.isdir(self.final(n)):
+        for n in sorted(os.listdir(self.out)):
+            if n not in written and any(fnmatch.fnmatchcase(n, p) for p in self.names) \
+                    and not os.path.isdir(self.final(n)):
                 os.remove(self.final(n))
                 self.removed.append(self.final(n))
         os.rmdir(self.staging)
