@@ -112,3 +112,23 @@ def test_absurd_size_is_refused_at_open(tmp_path):
     _edit(hdr, "Image Height", "100000")
     with pytest.raises(InputError, match=r"big\.mraw: 32 bytes, not one whole frame of the 10000000000 bytes"):
         open_source(hdr)
+
+
+def test_locate_reads_a_raw_mraw_with_the_bayer_option(tmp_path, capsys):
+    from vibrotrack.pipeline.cli import main
+    from vibrotrack.pipeline.io.outputs import read_track
+    from vibrotrack.pipeline.synth.hfr import Fan, render_fan_scene
+
+    frames, _, _ = render_fan_scene((48, 64), n_frames=260, fans=[Fan(center=(22, 26), radius=10)], seed=3)  # x, y
+    rgb = np.repeat(frames[..., None], 3, axis=-1)  # a gray scene seen through the colour sensor
+    hdr = write_mraw(tmp_path / "fan", mosaic(rgb, "RGGB"), 2000, bits=8, bayer="RGGB")
+    _edit(hdr, "Bayer Pattern", None)
+    locate = ["locate", str(hdr), "--f0", "110", "--half-width", "10", "--t0", "0.009", "--dtf", "0.036",
+              "--theta1", "30", "--out"]
+    assert main([*locate, str(tmp_path / "no")]) == 2
+    assert "--bayer RGGB" in capsys.readouterr().err
+    assert main([*locate, str(tmp_path / "o"), "--bayer", "RGGB"]) == 0, capsys.readouterr().err
+    tab = read_track(tmp_path / "o" / "track.csv")
+    det = tab["valid"] & (tab["count"] > 0)
+    assert det.sum() > 40  # of the 63 frames after the warm-up
+    assert np.abs(np.median(tab["cx"][det]) - 22) < 2 and np.abs(np.median(tab["cy"][det]) - 26) < 2

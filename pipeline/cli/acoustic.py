@@ -1,10 +1,11 @@
 """``vibrotrack acoustic``: acoustic images (power maps) from microphone-array signals.
 
-Reads ``--signals`` (multichannel WAV, ``.npy`` ``(T*N, M)`` with ``--sample-rate``, or a folder of
-the IIT dataset's ``A_%06d.dc`` frames) and ``--geometry`` (Acoular XML; ``64`` / ``128`` for the
-bundled arrays), beamforms one map per video frame (``--fps``) onto a grid registered with the
-camera's pixels and writes ``--out maps.npy`` ``(T, h, w)`` float32 (``--video`` also writes an
-overlay-free false-colour MP4 of the maps beside it).
+Reads ``--signals`` (multichannel WAV, ``.npy`` ``(T*N, M)`` with ``--sample-rate``, Acoular's HDF5
+time data ``.h5``, or a folder of the IIT dataset's ``A_%06d.dc`` frames) and ``--geometry``
+(Acoular XML; ``64`` / ``128`` for the bundled arrays), beamforms one map per video frame
+(``--fps``) onto a grid registered with the camera's pixels and writes ``--out maps.npy``
+``(T, h, w)`` float32 (``--video`` also writes an overlay-free false-colour MP4 of the maps beside
+it).
 """
 
 from __future__ import annotations
@@ -18,11 +19,12 @@ def register(sub):
     p = sub.add_parser("acoustic", help="acoustic images from microphone-array signals (beamforming)",
                        description="Beamform microphone-array signals into one power map per video frame, "
                                    "on a grid registered with the camera's pixels.")
-    p.add_argument("--signals", required=True, help="WAV, .npy (samples, mics) or a folder of IIT A_*.dc frames")
+    p.add_argument("--signals", required=True, help="WAV, .npy (samples, mics), Acoular HDF5 time data (.h5/.hdf5) "
+                                                    "or a folder of IIT A_*.dc frames")
     p.add_argument("--geometry", required=True,
                    help="microphone positions: Acoular XML file, or 64 (Acoular array_64) / 128 (IIT-like)")
     p.add_argument("--fps", type=float, required=True, help="maps (video frames) per second")
-    p.add_argument("--sample-rate", type=float, default=None, help="Hz (required for .npy; WAV has its own)")
+    p.add_argument("--sample-rate", type=float, default=None, help="Hz (required for .npy; WAV and .h5 have their own)")
     p.add_argument("--out", required=True, help="output maps, FILE.npy (T, h, w) float32")
     p.add_argument("--image-size", default="640x480", help="camera image WxH in pixels (default 640x480)")
     p.add_argument("--hfov", type=float, default=60.0, help="camera horizontal field of view, degrees (default 60)")

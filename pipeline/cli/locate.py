@@ -20,7 +20,8 @@ def register(sub):
         "locate", help="vibration localisation in high-frame-rate video (the vibration paper)",
         description="Band-pass every pixel around f0, compare the filtered and raw amplitudes, and report per "
                     "frame the number, centroid and box of the vibration pixels.")
-    p.add_argument("input", help="video file, image folder (png/tif/bmp), .npy, .npz, or Photron .cih/.cihx/.mraw")
+    p.add_argument("input", help="video file, image folder (png/tif/bmp), .npy, .npz, Photron .cih/.cihx/.mraw "
+                                 "(mono or raw Bayer colour) or Phantom .cine")
     p.add_argument("--out", required=True, help="output folder")
     add_parameters(p, LOCATE_PARAMETERS)
     add_arch_argument(p)

@@ -21,7 +21,8 @@ __all__ = ["register", "run"]
 def register(sub):
     p = sub.add_parser("track", help="track a target by template matching in visible + acoustic (+ other) images",
                        description="Audio-visual fusion tracking by template matching (docs/method.md §2).")
-    p.add_argument("--visible", required=True, help="visible video: video file, image folder, .npy (T,H,W,3) uint8")
+    p.add_argument("--visible", required=True, help="visible video: video file, image folder, .npy (T,H,W,3) uint8, "
+                                                    "Photron .cih/.cihx/.mraw or Phantom .cine")
     p.add_argument("--out", required=True, help="output folder")
     add_parameters(p, TRACK_PARAMETERS)
     add_arch_argument(p)

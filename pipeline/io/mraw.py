@@ -169,7 +169,8 @@ def read_header(path, bayer=None):
         given = bayer if bayer is not None else raw.get("Bayer Pattern")
         if not given:
             raise InputError(f"{path}: a Raw (Bayer) recording whose header has no 'Bayer Pattern' entry; set it "
-                             "with open_source(..., bayer='RGGB') or add a line 'Bayer Pattern : RGGB' "
+                             "with open_source(..., bayer='RGGB') (vibrotrack locate / track: --bayer RGGB) or add a line "
+                             "'Bayer Pattern : RGGB' "
                              "(or BGGR, GRBG, GBRG) to the header")
         pattern = check_pattern(given, f"{path}: 'Bayer Pattern'" if bayer is None else path)
     return MrawHeader(fps, width, height, n_frames, bits, eff, side, mono, raw, pattern)
