@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from vibrotrack.pipeline.vibration.figures import panel_grid, panel_layout, trajectory, trajectory_figsize
+from vibrotrack.pipeline.vibration.figures import frame_label, panel_grid, panel_layout, trajectory, trajectory_figsize
 
 
 def _maps(H, W, n=5, seed=0):
@@ -56,3 +56,18 @@ def test_trajectory_figure_keeps_the_frame_aspect(tmp_path):
             assert abs(w - h) < 0.2
         else:
             assert (w > h) == (W > H) and (img.shape[1] > img.shape[0]) == (W > H)
+
+
+@pytest.mark.parametrize("fps", [15000.0, 2000.0, 1000.0, 29.97, 123456.0])
+def test_frame_labels_tell_neighbouring_frames_apart(fps):
+    frames = [75, 76, 77, 1000, 1001]
+    labels = [frame_label(f, fps) for f in frames]
+    assert len(set(labels)) == len(frames), labels
+    for f, label in zip(frames, labels):
+        assert label.startswith("t = ") and label.endswith(" s")
+        assert abs(float(label[4:-2]) - f / fps) <= 0.5 / fps  # rounded within half a frame interval
+
+
+def test_frame_labels_have_the_digits_of_the_frame_interval():
+    assert frame_label(75, 15000.0) == "t = 0.00500 s" and frame_label(5, 2000.0) == "t = 0.0025 s"
+    assert frame_label(7, None) == "frame 7"

@@ -13,12 +13,13 @@ Matplotlib runs on the Agg backend (no display needed).
 
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
 
-__all__ = ["panel_layout", "panel_grid", "timeseries", "trajectory", "trajectory_figsize", "OverlayVideo",
-           "write_figures"]
+__all__ = ["panel_layout", "panel_grid", "frame_label", "timeseries", "trajectory", "trajectory_figsize",
+           "OverlayVideo", "write_figures"]
 
 
 def _plt():
@@ -99,6 +100,18 @@ def _cell(layout, j, i):
     return br, i * c + bc
 
 
+def frame_label(frame, fps):
+    """``"t = 0.00507 s"`` for ``frame`` at ``fps`` (``"frame N"`` when the rate is unknown).
+
+    The time has as many decimals as the frame interval needs, at least 3: ``10**-decimals`` is at
+    most ``1 / fps``, so distinct frames get distinct labels.
+    """
+    if not fps:
+        return f"frame {frame}"
+    decimals = max(3, math.ceil(math.log10(fps)))
+    return f"t = {frame / fps:.{decimals}f} s"
+
+
 def panel_grid(maps, path, fps=None, theta2=None, title=None):
     """Input / K / G / G/K / V at the frames in ``maps`` (``{frame: {"I","K","G","ratio","V"}}``).
 
@@ -130,7 +143,7 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
             lo, hi = limits[key]
             im = ax.imshow(np.asarray(maps[f][key], dtype=np.float32), cmap=cmap, interpolation="nearest",
                            vmin=lo, vmax=hi)
-            when = f"t = {f / fps:.3f} s" if fps else f"frame {f}"
+            when = frame_label(f, fps)
             if lay["square_ish"]:
                 if j == 0:
                     ax.set_ylabel(label)
