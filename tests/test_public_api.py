@@ -47,7 +47,7 @@ def test_parameter_tables_match_the_signatures(module, function, table):
     mod = importlib.import_module(module)
     sig = inspect.signature(getattr(mod, function)).parameters
     params = getattr(mod, table)
-    library_only = {"arch", "truth", "title"}  # set by the caller, not per recording
+    library_only = {"arch", "truth", "title", "folder"}  # set by the caller, not per recording
     keywords = {n: p for n, p in sig.items() if p.kind is p.KEYWORD_ONLY}
     assert set(params) == set(keywords) - library_only
     for name, p in params.items():
