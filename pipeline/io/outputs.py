@@ -25,7 +25,7 @@ import shutil
 import numpy as np
 
 __all__ = ["TRACK_HEADER", "TrackWriter", "write_track", "read_track", "write_summary", "versions", "OutputFolder",
-           "repoint_paths", "LOCK_NAME", "STAGING_NAME"]
+           "FolderLock", "make_folder", "repoint_paths", "LOCK_NAME", "STAGING_NAME"]
 
 #: The exact header of ``track.csv``.
 TRACK_HEADER = "frame,time_s,valid,count,cx,cy,x0,y0,x1,y1"
@@ -208,16 +208,85 @@ def _pid_alive(pid):
     return True
 
 
+class FolderLock:
+    """A lock file in a folder holding the holder's PID; a lock whose process is dead is taken over.
+
+    ``with FolderLock(folder):`` ... ; raises :class:`~vibrotrack.pipeline.errors.InputError`
+    naming the holder's PID while another live process holds it.
+    """
+
+    def __init__(self, folder):
+        self.folder = os.fspath(folder)
+        self.path = os.path.join(self.folder, LOCK_NAME)
+        self.held = False
+
+    def acquire(self):
+        from vibrotrack.pipeline.errors import InputError
+
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    with open(self.path, encoding="utf-8") as fh:
+                        pid = int(fh.read().split()[0])
+                except (OSError, ValueError, IndexError):
+                    pid = None
+                if pid is not None and _pid_alive(pid):
+                    raise InputError(f"{self.folder} is in use by another run (PID {pid}; lock {self.path}): wait "
+                                     "for it to finish or choose another output folder") from None
+                try:  # the holder is dead: a killed run's lock
+                    os.remove(self.path)
+                except FileNotFoundError:
+                    pass
+                continue
+            except OSError as exc:
+                raise InputError(f"{self.folder}: cannot write the output folder ({exc.strerror or exc})") from None
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(f"{os.getpid()}\n")
+            self.held = True
+            return self
+        raise InputError(f"{self.folder}: another run took the lock {self.path} at the same time")
+
+    def release(self):
+        if self.held:
+            try:
+                os.remove(self.path)
+            except FileNotFoundError:
+                pass
+            self.held = False
+
+    def __enter__(self):
+        return self.acquire()
+
+    def __exit__(self, *exc):
+        self.release()
+        return False
+
+
+def make_folder(path):
+    """``os.makedirs(path)``, an :class:`~vibrotrack.pipeline.errors.InputError` when it cannot be."""
+    from vibrotrack.pipeline.errors import InputError
+
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot create the output folder ({exc.strerror or exc})") from None
+    if not os.path.isdir(path):
+        raise InputError(f"{path}: cannot create the output folder (a file of that name exists)")
+
+
 class OutputFolder:
     """One run's writes into an output folder: locked, staged, and moved into place at the end.
 
     ``with OutputFolder(out, names) as folder:`` creates ``out``, takes its lock
-    (``out/.vibrotrack.lock``, the holder's PID) and an empty staging folder ``out/.partial/``;
+    (:class:`FolderLock`, ``out/.vibrotrack.lock``) and an empty staging folder ``out/.partial/``;
     writers open :meth:`path` names there. :meth:`commit` moves every staged file into ``out``
     (the old summaries first removed, the JSON files last, so that a folder is never a mix of two
-    runs with a summary that claims it whole) and removes the files among ``names`` that this run
-    did not write (figures of an earlier run). Leaving the block without :meth:`commit` keeps the
-    earlier result untouched and what this run wrote in ``out/.partial/`` (removed by the next run).
+    runs with a summary that claims it whole) and removes the files matching ``names`` that this
+    run did not write (figures of an earlier run). Leaving the block without :meth:`commit` keeps
+    the earlier result untouched and what this run wrote in ``out/.partial/`` (removed by the next
+    run).
 
     Parameters
     ----------
@@ -237,56 +306,20 @@ class OutputFolder:
         self.out = os.fspath(out)
         self.names = tuple(names)
         self.staging = os.path.join(self.out, STAGING_NAME)
-        self.lock = os.path.join(self.out, LOCK_NAME)
+        self.lock = FolderLock(self.out)
         self.removed = []
-        self._held = False
         self.committed = False
 
     def __enter__(self):
-        from vibrotrack.pipeline.errors import InputError
-
-        try:
-            os.makedirs(self.out, exist_ok=True)
-        except OSError as exc:
-            raise InputError(f"{self.out}: cannot create the output folder ({exc.strerror or exc})") from None
-        if not os.path.isdir(self.out):
-            raise InputError(f"{self.out}: cannot create the output folder (a file of that name exists)")
-        self._take_lock()
+        make_folder(self.out)
+        self.lock.acquire()
         try:
             shutil.rmtree(self.staging, ignore_errors=True)  # what a failed or killed run left
             os.mkdir(self.staging)
         except BaseException:
-            self._release()
+            self.lock.release()
             raise
         return self
-
-    def _take_lock(self):
-        from vibrotrack.pipeline.errors import InputError
-
-        for _ in range(2):
-            try:
-                fd = os.open(self.lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
-            except FileExistsError:
-                try:
-                    with open(self.lock, encoding="utf-8") as fh:
-                        pid = int(fh.read().split()[0])
-                except (OSError, ValueError, IndexError):
-                    pid = None
-                if pid is not None and _pid_alive(pid):
-                    raise InputError(f"{self.out} is in use by another run (PID {pid}; lock {self.lock}): wait for "
-                                     "it to finish or choose another output folder") from None
-                try:  # the holder is dead: a killed run's lock
-                    os.remove(self.lock)
-                except FileNotFoundError:
-                    pass
-                continue
-            except OSError as exc:
-                raise InputError(f"{self.out}: cannot write the output folder ({exc.strerror or exc})") from None
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(f"{os.getpid()}\n")
-            self._held = True
-            return
-        raise InputError(f"{self.out}: another run took the lock {self.lock} at the same time")
 
     def path(self, name):
         """Where this run writes ``name`` (in the staging folder)."""
@@ -322,14 +355,6 @@ class OutputFolder:
         self.committed = True
         return self.removed
 
-    def _release(self):
-        if self._held:
-            try:
-                os.remove(self.lock)
-            except FileNotFoundError:
-                pass
-            self._held = False
-
     def __exit__(self, *exc):
-        self._release()
+        self.lock.release()
         return False

@@ -36,6 +36,7 @@ import uuid
 from pathlib import Path
 
 from vibrotrack.pipeline.errors import InputError
+from vibrotrack.pipeline.io.outputs import FolderLock, make_folder, repoint_paths
 from vibrotrack.pipeline.parameters import parse_parameters
 from vibrotrack.pipeline.scaleout.workers import check_client, dask_client, worker_init
 
@@ -147,24 +148,6 @@ def _runner_for(command):
         raise InputError(f"batch command must be 'locate' or 'track'; got {command!r}") from None
 
 
-def _repoint_paths(tmp, final):
-    """Rewrite the private folder's path to the final one in the JSON files a command wrote
-    (``summary.json`` lists its outputs by path), before the folder is renamed."""
-    import json
-
-    pairs = [(os.fspath(tmp), os.fspath(final))]
-    pairs.append((json.dumps(pairs[0][0])[1:-1], json.dumps(pairs[0][1])[1:-1]))  # as escaped in JSON
-    for path in Path(tmp).rglob("*.json"):
-        if path.stat().st_size > 16 << 20:
-            continue
-        text = path.read_text(encoding="utf-8")
-        new = text
-        for old, rep in pairs:
-            new = new.replace(old, rep)
-        if new != text:
-            path.write_text(new, encoding="utf-8")
-
-
 def process_recording(command, recording, name, out_root, params=None, arch=None, run_id=None):
     """One batch task: run one recording into ``out_root/name`` atomically.
 
@@ -206,7 +189,7 @@ def process_recording(command, recording, name, out_root, params=None, arch=None
         tmp.mkdir(parents=True)
         info = _runner_for(command)(recording, os.fspath(tmp), **(params or {})) or {}
         frames = info.get("frames") if isinstance(info, dict) else getattr(info, "frames", None)
-        _repoint_paths(tmp, final)
+        repoint_paths(tmp, tmp, final)
         try:
             os.rename(tmp, final)  # atomic; fails if another attempt finished first
         except OSError:
@@ -355,6 +338,32 @@ def track_recording(recording, out_dir, **params):
 
 
 # --------------------------------------------------------------------------- batches
+def _done_row(folder, name, previous):
+    """The ``skipped`` row of a recording found complete: frames and seconds from the previous
+    index, else from the files the command wrote (``summary.json``; ``frames.csv`` and
+    ``metrics.json``)."""
+    import json
+
+    old = previous.get(name, {})
+    frames, seconds = old.get("frames", ""), old.get("seconds", "")
+    if frames == "" or seconds == "":
+        folder = Path(folder)
+        info = {}
+        for nm in ("summary.json", "metrics.json"):
+            with contextlib.suppress(OSError, ValueError):
+                info = json.loads((folder / nm).read_text(encoding="utf-8"))
+                break
+        if frames == "":
+            frames = info.get("frames", "")
+            if frames == "" and (folder / "frames.csv").is_file():
+                with open(folder / "frames.csv", newline="") as f:
+                    frames = max(sum(1 for _ in f) - 1, 0)
+        if seconds == "":
+            seconds = info.get("wall_s", info.get("seconds", ""))
+            seconds = round(seconds, 3) if isinstance(seconds, (int, float)) else ""
+    return {"recording": name, "status": "skipped", "frames": frames, "seconds": seconds, "error": ""}
+
+
 def _read_index(path):
     try:
         with open(path, newline="") as f:
@@ -417,53 +426,56 @@ def run_batch(manifest, out, command="locate", *, options=None, client=None, sch
         for rec in records:
             rec["params"] = check_parameters(command, rec["params"], where=rec["where"])
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     index_path = out / "index.csv"
     previous = _read_index(index_path)
     rows = {}
     todo = []
     for rec in records:
         if (out / rec["name"]).is_dir():
-            old = previous.get(rec["name"], {})
-            rows[rec["name"]] = {"recording": rec["name"], "status": "skipped", "frames": old.get("frames", ""),
-                                 "seconds": old.get("seconds", ""), "error": ""}
+            rows[rec["name"]] = _done_row(out / rec["name"], rec["name"], previous)
         else:
             todo.append(rec)
-    if todo:
-        with contextlib.ExitStack() as stack:
-            if client is None:
-                client = stack.enter_context(dask_client(scheduler=scheduler, workers=workers, arch=arch))
-            else:
-                check_client(client)
-            from distributed import as_completed
-
-            futures = {}
-            run_id = uuid.uuid4().hex[:12]
-            label = _safe_name(getattr(command, "__name__", command))
-            root = os.fspath(out.resolve())
-            for rec in todo:
-                params = {**base, **rec["params"]}
-                fut = client.submit(process_recording, command, rec["recording"], rec["name"], root, params, arch,
-                                    run_id, pure=False, key=f"vibrotrack-{label}-{rec['name']}-{uuid.uuid4().hex[:8]}")
-                futures[fut] = rec
-            last_write = time.monotonic()
-            for fut in as_completed(list(futures)):
-                rec = futures[fut]
-                try:
-                    row = fut.result()
-                except Exception as exc:  # the task itself was lost (e.g. workers kept dying)
-                    row = {"recording": rec["name"], "status": "failed", "frames": "", "seconds": "",
-                           "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
-                rows[rec["name"]] = row
-                fut.release()
-                if time.monotonic() - last_write > INDEX_INTERVAL_S:  # progress on disk, O(N) per write
-                    _write_index(index_path, [rows[r["name"]] for r in records if r["name"] in rows])
-                    last_write = time.monotonic()
-                if progress:
-                    print(f"{row['status']:>8} {rec['name']} {row['seconds']} s {row['error']}".rstrip(), flush=True)
-            shutil.rmtree(out / PARTIAL_DIR / run_id, ignore_errors=True)  # what killed attempts left
-    ordered = [rows[r["name"]] for r in records]
-    _write_index(index_path, ordered)
-    with contextlib.suppress(OSError):
-        (out / PARTIAL_DIR).rmdir()  # only when empty: other runs may be writing there
+    with contextlib.ExitStack() as stack:
+        if todo and client is None:  # reached before anything is written
+            client = stack.enter_context(dask_client(scheduler=scheduler, workers=workers, arch=arch))
+        elif todo:
+            check_client(client)
+        make_folder(out)
+        stack.enter_context(FolderLock(out))
+        shutil.rmtree(out / PARTIAL_DIR, ignore_errors=True)  # what killed runs left: no other run holds out
+        if todo:
+            _submit_all(client, command, todo, base, out, arch, rows, records, index_path, progress)
+        ordered = [rows[r["name"]] for r in records]
+        _write_index(index_path, ordered)
+        shutil.rmtree(out / PARTIAL_DIR, ignore_errors=True)
     return ordered
+
+
+def _submit_all(client, command, todo, base, out, arch, rows, records, index_path, progress):
+    """One task per recording of ``todo``; ``rows`` gets each one's index row as it finishes."""
+    from distributed import as_completed
+
+    futures = {}
+    run_id = uuid.uuid4().hex[:12]
+    label = _safe_name(getattr(command, "__name__", command))
+    root = os.fspath(out.resolve())
+    for rec in todo:
+        params = {**base, **rec["params"]}
+        fut = client.submit(process_recording, command, rec["recording"], rec["name"], root, params, arch,
+                            run_id, pure=False, key=f"vibrotrack-{label}-{rec['name']}-{uuid.uuid4().hex[:8]}")
+        futures[fut] = rec
+    last_write = time.monotonic()
+    for fut in as_completed(list(futures)):
+        rec = futures[fut]
+        try:
+            row = fut.result()
+        except Exception as exc:  # the task itself was lost (e.g. workers kept dying)
+            row = {"recording": rec["name"], "status": "failed", "frames": "", "seconds": "",
+                   "error": f"{type(exc).__name__}: {' '.join(str(exc).split())}"}
+        rows[rec["name"]] = row
+        fut.release()
+        if time.monotonic() - last_write > INDEX_INTERVAL_S:  # progress on disk, O(N) per write
+            _write_index(index_path, [rows[r["name"]] for r in records if r["name"] in rows])
+            last_write = time.monotonic()
+        if progress:
+            print(f"{row['status']:>8} {rec['name']} {row['seconds']} s {row['error']}".rstrip(), flush=True)

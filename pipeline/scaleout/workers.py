@@ -132,7 +132,7 @@ def _accepts_n_workers(client):
 
 
 @contextlib.contextmanager
-def dask_client(scheduler=None, workers=None, arch=None, wait_s=60.0, **cluster_kwargs):
+def dask_client(scheduler=None, workers=None, arch=None, wait_s=60.0, connect_s=10.0, **cluster_kwargs):
     """A connected, checked :class:`distributed.Client`, closed on exit.
 
     Parameters
@@ -146,6 +146,13 @@ def dask_client(scheduler=None, workers=None, arch=None, wait_s=60.0, **cluster_
         Backend for a new local cluster's workers.
     wait_s : float
         How long to wait for a first worker of a remote scheduler.
+    connect_s : float
+        How long to try to reach a remote scheduler before giving up.
+
+    Raises
+    ------
+    InputError
+        The scheduler cannot be reached within ``connect_s`` seconds, or has no worker after ``wait_s``.
     """
     from distributed import Client
 
@@ -153,11 +160,15 @@ def dask_client(scheduler=None, workers=None, arch=None, wait_s=60.0, **cluster_
         if workers is not None:
             raise InputError("give either --scheduler (an existing cluster) or --workers (a local one), not both")
         try:
-            client = Client(scheduler, timeout=f"{int(wait_s)}s")
-        except OSError as exc:
-            raise InputError(f"cannot reach the Dask scheduler at {scheduler!r}: {exc}") from exc
+            client = Client(scheduler, timeout=f"{float(connect_s)}s")
+        except (OSError, TimeoutError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at {scheduler!r} within {connect_s:g} s: "
+                             f"{' '.join(str(exc).split())}") from None
         try:
-            client.wait_for_workers(1, timeout=wait_s)
+            try:
+                client.wait_for_workers(1, timeout=wait_s)
+            except (OSError, TimeoutError):
+                raise InputError(f"the Dask scheduler at {scheduler!r} has no worker after {wait_s:g} s") from None
             check_client(client)
             yield client
         finally:
