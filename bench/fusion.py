@@ -13,6 +13,8 @@ Records (``kernel``):
   is the Taichi kernel or the OpenCV twin standing in under its name), impl ``opencv`` the twin
   ``vibrotrack.kernels.reference.TemplateMatcher``, timed beside it on the same frames;
 * ``FusionTracker-per-frame`` — the same, one frame per call (``step``), as with template updates;
+* ``FusionTracker-adaptive`` — ``fusion="adaptive"`` (confidence terms, motion prior, anchored
+  template updates, scale steps), one frame per call, beside the paper rule's figures above;
 * ``FusionTracker-scale-0.5``, ``-0.25`` — the option ``scale=``: every modality matched on frames
   resized by that factor (positions in steps of 2 or 4 px), batches as above;
 * ``FusionTracker-acoustic-scale-0.25`` — visible at full size, the acoustic map (36 x 48 upsampled)
@@ -128,6 +130,16 @@ def run_suite(quick=False, sizes=None, repeats=5):
 
             timing = time_call(per_frame, repeats=repeats, warmup=1, min_time=min_time)
             results.append(record(SUITE, "FusionTracker-per-frame", impl, label, timing, T, "frames/s", params,
+                                  pixels=H * W, source=matcher))
+
+            fz_ad = fresh(fusion="adaptive", adaptive={"fps": FPS_VIDEO})
+
+            def adaptive():
+                for t in range(1, T + 1):
+                    fz_ad.step({"visible": vis[t], "acoustic": aligned.frame(t)})
+
+            timing = time_call(adaptive, repeats=repeats, warmup=1, min_time=min_time)
+            results.append(record(SUITE, "FusionTracker-adaptive", impl, label, timing, T, "frames/s", params,
                                   pixels=H * W, source=matcher))
 
             for scale in (0.5, 0.25):

@@ -250,3 +250,20 @@ def test_stress_sequences_are_deterministic_and_the_approach_grows(tmp_path):
     gt = np.loadtxt(a["paths"]["groundtruth"], delimiter=",")
     assert gt[-1, 2] / gt[0, 2] == pytest.approx(1.0 + 0.4 * (len(gt) - 1) / len(gt) * 0.5 / 0.5, rel=0.1)
     assert math.isclose(a["meta"]["fps_visible"], 24.0)
+
+
+def test_goals_table_verdicts():
+    from vibrotrack.pipeline.fusion.evaluate import goals_table
+
+    def row(name, analogue, vis, ac, ad):
+        r = {"name": name, "analogue": analogue}
+        for k, (f, e) in zip(("visible", "acoustic", "paper", "adaptive"), (vis, ac, (0.1, 50.0), ad)):
+            r[k] = {"F": f, "RSPEV": e, "s_per_frame": 0.01}
+        return r
+
+    text = goals_table([row("av-drone seed 0", True, (0.3, 30.0), (0.8, 5.0), (0.79, 6.5)),
+                        row("stress-pauses seed 0", False, (0.9, 1.0), (0.2, 20.0), (0.85, 3.5))])
+    lines = text.splitlines()
+    assert lines[2].endswith("| met | met |")  # within 0.02 in F and 2 px in RSPEV of the acoustic tracker
+    assert lines[3].endswith("| MISSED | MISSED |")
+    assert "mean of 1 analogue runs" in lines[4] and "0.79 / 6.5" in lines[4] and "met (<= 22)" in lines[4]

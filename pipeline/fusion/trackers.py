@@ -24,6 +24,11 @@ speed (``scale=``, per modality through ``FusionTracker(modality_options=...)``)
 
 Frame 0 (the frame the template was cut from) reports the initial box; its per-modality score and
 surface spread are measured at the initial position.
+
+``FusionTracker(fusion="paper")`` (the default) is the rule above; ``fusion="adaptive"`` replaces
+the weights, the gate, the template policy and the fixed box by the rule of :mod:`.adaptive`
+(confidence terms per modality, a motion prior, loss recovery, anchored template updates, scale),
+on the same per-modality template trackers.
 """
 
 from __future__ import annotations
