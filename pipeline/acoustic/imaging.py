@@ -19,6 +19,7 @@ import glob
 import math
 import os
 import re
+import warnings
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -284,10 +285,14 @@ def read_signals(path, sample_rate=None, fps=None, mmap=True):
             raise InputError(f"signals file {str(p)!r} does not exist")
         from scipy.io import wavfile
 
-        try:
-            rate, data = wavfile.read(p, mmap=False)
-        except ValueError as exc:
-            raise InputError(f"{str(p)!r} is not a readable WAV file: {exc}") from None
+        with warnings.catch_warnings(record=True) as said:  # scipy's chunk warnings name no file
+            warnings.simplefilter("always", wavfile.WavFileWarning)
+            try:
+                rate, data = wavfile.read(p, mmap=False)
+            except ValueError as exc:
+                raise InputError(f"{str(p)!r} is not a readable WAV file: {exc}") from None
+        for w in said:
+            warnings.warn(f"{p}: {w.message}", UserWarning, stacklevel=2)
         if sample_rate is not None and abs(float(sample_rate) - rate) > 1e-6 * rate:
             raise InputError(f"{str(p)!r} is sampled at {rate} Hz but sample_rate={sample_rate} was given")
         data = data[:, None] if data.ndim == 1 else data

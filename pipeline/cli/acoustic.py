@@ -5,12 +5,12 @@ time data ``.h5``, or a folder of the IIT dataset's ``A_%06d.dc`` frames) and ``
 (Acoular XML; ``64`` / ``128`` for the bundled arrays), beamforms one map per video frame
 (``--fps``) onto a grid registered with the camera's pixels and writes ``--out maps.npy``
 ``(T, h, w)`` float32 (``--video`` also writes an overlay-free false-colour MP4 of the maps beside
-it).
+it): see :func:`vibrotrack.pipeline.acoustic.folder.acoustic_to_folder`.
 """
 
 from __future__ import annotations
 
-from vibrotrack.pipeline.cli import add_arch_argument, pair
+from vibrotrack.pipeline.cli import add_arch_argument, pair, warnings_printed
 
 __all__ = ["register", "run"]
 
@@ -46,42 +46,27 @@ def register(sub):
 
 
 def run(args):
-    import numpy as np
-
-    from vibrotrack.pipeline.acoustic import imaging as A
-    from vibrotrack.pipeline.cli import init_arch
+    from vibrotrack.pipeline.acoustic.folder import acoustic_to_folder
     from vibrotrack.pipeline.errors import InputError
 
-    if args.geometry in ("64", "128"):
-        mics = A.default_geometry() if args.geometry == "64" else A.iit_like_geometry()
-    else:
-        mics = A.read_geometry(args.geometry, flip_y=args.flip_y)
-    signals, rate = A.read_signals(args.signals, sample_rate=args.sample_rate, fps=args.fps)
-    if not args.fps > 0:
-        raise InputError(f"--fps must be > 0; got {args.fps}")
-    w, h = pair(args.image_size, "x", "--image-size", int)
-    offset = _pair3(args.camera_offset)
-    cam = A.PinholeCamera(w, h, hfov=args.hfov, offset=offset)
-    shape = pair(args.grid, "x", "--grid", int)
     region = None
     if args.region:
         try:
             region = tuple(float(v) for v in args.region.split(","))
         except ValueError:
             raise InputError(f"--region must be x0,y0,x1,y1; got {args.region!r}") from None
-    band = pair(args.band, ",", "--band", float) if args.band else None
-    if not args.reference:
-        init_arch(args.arch)
-    maps = A.acoustic_maps(signals, mics, rate, args.fps, cam, shape, args.distance, region=region, db=args.db,
-                           reference=args.reference, band=band, block_size=args.block_size, window=args.window,
-                           steer=args.steer, r_diag=not args.keep_diagonal)
-    out = args.out if str(args.out).endswith(".npy") else str(args.out) + ".npy"
-    np.save(out, maps)
-    msg = f"vibrotrack acoustic: wrote {out} ({maps.shape[0]} maps {maps.shape[1]}x{maps.shape[2]}"
-    if args.video:
-        vid = out[:-4] + ".mp4"
-        _write_video(vid, maps, args.fps, (w, h))
-        msg += f"; {vid}"
+    with warnings_printed("acoustic"):
+        res = acoustic_to_folder(
+            args.signals, args.out, geometry=args.geometry, fps=args.fps, sample_rate=args.sample_rate,
+            image_size=pair(args.image_size, "x", "--image-size", int), hfov=args.hfov,
+            camera_offset=_pair3(args.camera_offset), grid=pair(args.grid, "x", "--grid", int), region=region,
+            distance=args.distance, band=pair(args.band, ",", "--band", float) if args.band else None,
+            block_size=args.block_size, window=args.window, steer=args.steer, keep_diagonal=args.keep_diagonal,
+            flip_y=args.flip_y, db=args.db, video=args.video, reference=args.reference, arch=args.arch)
+    T, h, w = res.maps.shape
+    msg = f"vibrotrack acoustic: wrote {res.paths['maps']} ({T} maps {h}x{w}"
+    if "video" in res.paths:
+        msg += f"; {res.paths['video']}"
     print(msg + ")")
     return 0
 
@@ -96,21 +81,3 @@ def _pair3(text):
     if len(v) != 3:
         raise InputError(f"--camera-offset must be x,y,z in metres; got {text!r}")
     return v
-
-
-def _write_video(path, maps, fps, size):
-    import cv2
-    import numpy as np
-
-    lo, hi = float(np.min(maps)), float(np.max(maps))
-    scale = 255.0 / (hi - lo) if hi > lo else 0.0
-    writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), float(fps), size)
-    if not writer.isOpened():
-        raise OSError(f"cannot open a video writer for {path!r}")
-    try:
-        for m in maps:
-            g = ((m - lo) * scale).astype(np.uint8)
-            g = cv2.resize(g, size, interpolation=cv2.INTER_LINEAR)
-            writer.write(cv2.applyColorMap(g, cv2.COLORMAP_JET))
-    finally:
-        writer.release()
