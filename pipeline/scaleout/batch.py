@@ -384,7 +384,7 @@ def _write_index(path, rows):
 
 
 def run_batch(manifest, out, command="locate", *, options=None, client=None, scheduler=None, workers=None,
-              arch=None, progress=False):
+              arch=None, progress=False, connect_s=10.0):
     """Process every recording of a manifest in parallel, one Dask task each.
 
     Parameters
@@ -406,6 +406,8 @@ def run_batch(manifest, out, command="locate", *, options=None, client=None, sch
         Backend for the workers.
     progress : bool
         Print one line per finished recording.
+    connect_s : float
+        How long to try to reach ``scheduler`` (nothing is written when it cannot be reached).
 
     Returns
     -------
@@ -437,7 +439,8 @@ def run_batch(manifest, out, command="locate", *, options=None, client=None, sch
             todo.append(rec)
     with contextlib.ExitStack() as stack:
         if todo and client is None:  # reached before anything is written
-            client = stack.enter_context(dask_client(scheduler=scheduler, workers=workers, arch=arch))
+            client = stack.enter_context(dask_client(scheduler=scheduler, workers=workers, arch=arch,
+                                                     connect_s=connect_s))
         elif todo:
             check_client(client)
         make_folder(out)
