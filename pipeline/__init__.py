@@ -47,6 +47,8 @@ _LAZY = {
     "acoustic_maps": ".acoustic.imaging",
     "read_signals": ".acoustic.imaging",
     "read_geometry": ".acoustic.imaging",
+    "acoustic_to_folder": ".acoustic.folder",
+    "AcousticResult": ".acoustic.folder",
     "make_av_sequence": ".synth.av",
     "read_boxes": ".io.boxes",
     "write_boxes": ".io.boxes",

@@ -3,8 +3,9 @@
 * :mod:`.imaging` — readers of array recordings (:func:`read_signals`: multichannel WAV, ``.npy``,
   Acoular's HDF5 time data, the IIT dataset's ``.dc`` frames) and geometries
   (:func:`read_geometry`, Acoular's XML), the camera model that registers acoustic pixels with
-  the video (:class:`PinholeCamera`, :func:`focus_grid`), and :func:`acoustic_maps`, delay-and-sum
-  beamforming on the kernels to ``(T, h, w)`` maps at the video's frame rate.
+  the video (:class:`PinholeCamera`, :func:`focus_grid`), and :func:`acoustic_maps`, frequency-domain
+  beamforming on the kernels to ``(T, h, w)`` maps at the video's frame rate;
+* :mod:`.folder` — :func:`acoustic_to_folder` writes what ``vibrotrack acoustic`` writes.
 """
 
 from vibrotrack.pipeline.lazy import lazy_exports
@@ -12,6 +13,7 @@ from vibrotrack.pipeline.lazy import lazy_exports
 _LAZY = {  # name -> the submodule that defines it
     **dict.fromkeys(["PinholeCamera", "focus_grid", "read_signals", "read_geometry", "write_geometry",
                      "default_geometry", "iit_like_geometry", "acoustic_maps", "IIT_FRAME_SHAPE"], ".imaging"),
+    **dict.fromkeys(["acoustic_to_folder", "AcousticResult"], ".folder"),
 }
 
 __all__ = sorted(_LAZY)
