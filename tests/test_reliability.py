@@ -259,7 +259,7 @@ def test_d5_fuzzed_cihx_reads_or_refuses_in_one_line(tmp_path, tag, value):
     try:
         with open_source(hdr) as src:
             frames = src.read()
-        assert frames.shape[1:] == (4, 4)
+        assert frames.ndim == 3 and frames.shape[0] >= 1  # another size or count that the file holds
     except InputError as exc:  # naming the header or the .mraw beside it
         assert "\n" not in str(exc) and str(tmp_path / "z") in str(exc)
 

@@ -14,6 +14,7 @@ A run that fails or is killed leaves the earlier complete result untouched (what
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import errno
 import fnmatch
@@ -286,7 +287,7 @@ class OutputFolder:
     runs with a summary that claims it whole) and removes the files matching ``names`` that this
     run did not write (figures of an earlier run). Leaving the block without :meth:`commit` keeps
     the earlier result untouched and what this run wrote in ``out/.partial/`` (removed by the next
-    run).
+    run); a run that wrote nothing leaves no staging folder, nor an ``out`` it created.
 
     Parameters
     ----------
@@ -311,6 +312,7 @@ class OutputFolder:
         self.committed = False
 
     def __enter__(self):
+        self._created = not os.path.lexists(self.out)
         make_folder(self.out)
         self.lock.acquire()
         try:
@@ -357,4 +359,9 @@ class OutputFolder:
 
     def __exit__(self, *exc):
         self.lock.release()
+        if not self.committed:  # a run that wrote nothing leaves nothing: no empty staging, no new empty OUT
+            for folder in (self.staging, self.out if self._created else None):
+                if folder is not None:
+                    with contextlib.suppress(OSError):
+                        os.rmdir(folder)
         return False
