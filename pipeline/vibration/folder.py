@@ -49,8 +49,9 @@ LOCATE_PARAMETERS = {p.name: p for p in [
     Parameter("theta1", number, 20.0, "amplitude threshold on K, gray levels (default 20)"),
     Parameter("theta2", number, 0.5, "threshold on G/K (default 0.5)"),
     Parameter("chunk", integer, 256, "frames per chunk (default 256; fewer where max_memory needs)"),
-    Parameter("max_memory", byte_size, None, "memory the run may use, bytes or 512M / 4G (default a quarter of "
-                                             "this machine's memory)"),
+    Parameter("max_memory", byte_size, None, "memory for the frames and windows in flight, bytes or 512M / 4G "
+                                             "(default a quarter of this machine's memory; Python and Taichi "
+                                             "themselves take about 0.5 GB more)"),
     Parameter("maps", integers, None,
               "frames for the map figure, comma-separated (default: 5 frames spread over the input)"),
     Parameter("video", flag, False, "write OUT/overlay.mp4 with the detections"),
@@ -226,7 +227,8 @@ def locate_to_folder(source, out, *, fps=None, bayer=None, f0, half_width, order
     chunk : int
         Frames per chunk (at most; :func:`memory_plan` lowers it to fit ``max_memory``).
     max_memory : int or str, optional
-        Bytes the run may use (``"4G"`` works too); default a quarter of the machine's memory.
+        Bytes for the frames and window state in flight (``"4G"`` works too); default a quarter of
+        the machine's memory (or of ``ulimit -v``). The interpreter and Taichi come on top.
     maps : list of int or str, optional
         Frames for the map figure (``"210,259"`` works too); default five frames spread over the
         input when ``figures``.
