@@ -8,7 +8,7 @@ Cases (rows D1-D13 of the hostile-user campaign, then each promise built for the
 * D3  memory is bounded: chunks are sized to ``max_memory``, which leaves ``track.csv`` unchanged;
       ``locate`` under ``RLIMIT_AS`` on a large sparse MRAW completes or refuses cleanly.
 * D4  a full disk leaves ``track.csv`` row-complete, and the message names the file (a real tmpfs
-      where one can be mounted; a file object that refuses writes everywhere).
+      where one can be mounted; a file object that refuses writes everywhere); so do the summaries.
 * D5  every CIH / CIHX field the reader uses is checked (hypothesis over the CIHX fields; the CIH
       fields in tests/test_mraw_bayer.py).
 * D6  a second run on a held OUT is refused naming the holder's PID; a dead holder's lock is taken over.
@@ -233,6 +233,11 @@ def test_d4_real_full_tmpfs(clip, tmp_path, capsys):
         partial = mnt / "o" / STAGING_NAME / "track.csv"
         assert rc == 2 and f"cannot write {partial}" in err and len(err.strip().splitlines()) == 1
         assert 0 < _whole_rows(partial) < 200
+        from vibrotrack.pipeline.io.outputs import write_summary
+
+        (mnt / "more").write_bytes(b"\0" * (os.statvfs(mnt).f_bavail * os.statvfs(mnt).f_frsize))
+        with pytest.raises(OSError, match=f"cannot write {mnt / 'summary.json'}: the disk is full"):
+            write_summary(mnt / "summary.json", {"text": "x" * 10000})
     finally:
         subprocess.run(["umount", str(mnt)], check=False)
 

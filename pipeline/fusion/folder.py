@@ -342,16 +342,20 @@ def _write_results(folder, paths, chosen, steps, times, start, gt, figures, init
     from vibrotrack.pipeline.fusion.metrics import box_metrics
     from vibrotrack.pipeline.fusion.trackers import FusionStep
     from vibrotrack.pipeline.io.boxes import write_boxes
+    from vibrotrack.pipeline.io.outputs import write_errors_named
 
     primary = chosen[0]
     main = steps[primary]
     fused = isinstance(main[0], FusionStep)
     boxes = _all_boxes(chosen, steps, fused)
     written = {"boxes": "boxes.txt", "frames": "frames.csv", **{f"boxes_{nm}": f"boxes_{nm}.txt" for nm in chosen[1:]}}
-    write_boxes(folder.path("boxes.txt"), boxes[primary])
-    write_frames_csv(folder.path("frames.csv"), main, times, fused, start)
+    with write_errors_named(folder.path("boxes.txt")):
+        write_boxes(folder.path("boxes.txt"), boxes[primary])
+    with write_errors_named(folder.path("frames.csv")):
+        write_frames_csv(folder.path("frames.csv"), main, times, fused, start)
     for nm in chosen[1:]:
-        write_boxes(folder.path(f"boxes_{nm}.txt"), boxes[nm])
+        with write_errors_named(folder.path(f"boxes_{nm}.txt")):
+            write_boxes(folder.path(f"boxes_{nm}.txt"), boxes[nm])
     report = {"tracker": primary, "frames": len(main), "seconds": elapsed,
               "frames_per_second": len(main) / elapsed if elapsed > 0 else None,
               "modalities": fuse if primary == "fusion" else ["visible"], "init": init_box, "start": start}
@@ -361,7 +365,8 @@ def _write_results(folder, paths, chosen, steps, times, start, gt, figures, init
         report["metrics"] = metrics[primary].summary()
         report["others"] = {nm: m.summary() for nm, m in metrics.items() if nm != primary}
         written["metrics"] = "metrics.json"
-        Path(folder.path("metrics.json")).write_text(json.dumps(report, indent=2))
+        with write_errors_named(folder.path("metrics.json")):
+            Path(folder.path("metrics.json")).write_text(json.dumps(report, indent=2))
     paths.update({k: folder.final(v) for k, v in written.items()})
     if figures:
         paths["figures"] = [folder.final(Path(p).name)

@@ -26,7 +26,7 @@ import shutil
 import numpy as np
 
 __all__ = ["TRACK_HEADER", "TrackWriter", "write_track", "read_track", "write_summary", "versions", "OutputFolder",
-           "FolderLock", "make_folder", "repoint_paths", "LOCK_NAME", "STAGING_NAME"]
+           "FolderLock", "make_folder", "repoint_paths", "write_errors_named", "LOCK_NAME", "STAGING_NAME"]
 
 #: The exact header of ``track.csv``.
 TRACK_HEADER = "frame,time_s,valid,count,cx,cy,x0,y0,x1,y1"
@@ -166,9 +166,22 @@ def _clean(o):
     return o
 
 
+@contextlib.contextmanager
+def write_errors_named(path):
+    """Re-raise an ``OSError`` of writing ``path`` (a full disk says only "No space left on device")
+    as one that names the file."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None or str(path) in str(exc):
+            raise
+        why = "the disk is full" if exc.errno == errno.ENOSPC else (exc.strerror or str(exc))
+        raise OSError(exc.errno, f"cannot write {path}: {why}") from exc
+
+
 def write_summary(path, summary):
     """Write ``summary`` (a dict) as indented JSON (NaN/inf become null)."""
-    with open(path, "w", encoding="utf-8") as fh:
+    with write_errors_named(path), open(path, "w", encoding="utf-8") as fh:
         json.dump(_clean(summary), fh, indent=2, default=_default)
         fh.write("\n")
 
