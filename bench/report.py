@@ -193,7 +193,7 @@ def _vibration_rows(run_doc):
 
 
 def vibration_table(run_doc):
-    """Seed 001's Table 1 layout: sizes as columns, ms/frame and frames/s rows, the paper's figures last."""
+    """The vibration paper's Table 1 layout: sizes as columns, ms/frame and frames/s rows, the paper's figures last."""
     rows = _vibration_rows(run_doc)
     if not rows:
         return ""
