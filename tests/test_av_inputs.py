@@ -173,3 +173,18 @@ def test_vibration_maps_from_localizer():
     assert v.n_frames == 60 and set(np.unique(v.maps)) <= {0.0, 1.0}
     with pytest.raises(ValueError, match="which"):
         vibration_maps(frames, loc, which="X")
+
+
+@pytest.mark.parametrize("scale", [3e37, 1e-30])
+def test_maps_of_extreme_magnitude_are_scaled_to_a_peak_of_one(scale):
+    rng = np.random.default_rng(3)
+    maps = rng.random((3, 12, 16)).astype(np.float32) + 0.1
+    np.testing.assert_array_equal(reduce_bands(maps), maps)  # ordinary magnitudes: unchanged
+    scaled = reduce_bands(maps.astype(np.float64) * scale)
+    np.testing.assert_allclose(scaled, maps / maps.max(), rtol=1e-5)
+    from vibrotrack.kernels import reference
+
+    tpl = scaled[0, 3:9, 4:12]
+    surf = reference.match_template(scaled[1], tpl)
+    np.testing.assert_allclose(surf, reference.match_template(maps[1], maps[0, 3:9, 4:12]), atol=1e-4)
+    assert np.abs(surf).max() > 0.1

@@ -2,6 +2,8 @@
 recordings demosaiced or kept raw, and every CIH field the reader uses validated."""
 
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -44,6 +46,11 @@ def test_raw_mraw_is_demosaiced_to_luminance(tmp_path, pattern, bits, header):
     np.testing.assert_allclose(y[inner], luminance(rgb)[inner], rtol=0.03)
     with open_source(hdr, raw=True) as src:
         np.testing.assert_array_equal(src.read(), plane)
+    with open_source(hdr, gray=False) as src:  # the 8-bit colour frames a tracker sees: the top 8 bits
+        colour = src.read()
+    assert colour.dtype == np.uint8 and colour.shape == (*plane.shape, 3)
+    scale = 2.0 ** (bits - 8)
+    np.testing.assert_allclose(colour[inner][..., 0], np.rint(y[inner] / scale).clip(0, 255), atol=1)
 
 
 def test_raw_mraw_without_pattern_names_the_option(tmp_path):
@@ -132,3 +139,20 @@ def test_locate_reads_a_raw_mraw_with_the_bayer_option(tmp_path, capsys):
     det = tab["valid"] & (tab["count"] > 0)
     assert det.sum() > 40  # of the 63 frames after the warm-up
     assert np.abs(np.median(tab["cx"][det]) - 22) < 2 and np.abs(np.median(tab["cy"][det]) - 26) < 2
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS is enforced on Linux")
+def test_unmappable_mraw_names_the_file(tmp_path):
+    hdr = write_mraw(tmp_path / "huge", np.zeros((1, 4000, 4000), np.uint8), 1000)
+    os.truncate(tmp_path / "huge.mraw", 4000 * 4000 * 400)  # 6.4 GB, sparse: no disk used
+    code = ("import resource, sys\n"
+            "from vibrotrack.pipeline.errors import InputError\n"
+            "from vibrotrack.pipeline.io.sources import open_source\n"
+            "resource.setrlimit(resource.RLIMIT_AS, (2 << 30, resource.RLIM_INFINITY))\n"
+            "try:\n"
+            "    open_source(sys.argv[1])\n"
+            "except InputError as exc:\n"
+            "    print(exc)\n")
+    res = subprocess.run([sys.executable, "-c", code, str(hdr)], capture_output=True, text=True, timeout=120)
+    assert res.returncode == 0, res.stderr
+    assert "huge.mraw: cannot memory-map its 6400000000 bytes" in res.stdout

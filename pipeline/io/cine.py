@@ -50,7 +50,7 @@ import numpy as np
 
 from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.io.cfa import demosaic_luminance, luminance
-from vibrotrack.pipeline.io.mraw import unpack12
+from vibrotrack.pipeline.io.mraw import map_file, unpack12
 
 __all__ = ["CineHeader", "CineFile", "read_cine_header", "unpack10", "LINLUT", "CineTimestampWarning"]
 
@@ -292,7 +292,7 @@ def read_cine_header(path, buf=None):
     """
     path = os.fspath(path)
     if buf is None:
-        buf = np.memmap(path, dtype=np.uint8, mode="r") if os.path.getsize(path) else b""
+        buf = map_file(path)
     size = len(buf)
     if size < _FILE_HEADER.size + _BITMAP.size:
         raise InputError(f"{path}: {size} bytes; too short for a cine file header")
@@ -380,7 +380,7 @@ class CineFile:
     def __init__(self, path, raw=False):
         self.path = path = os.fspath(path)
         size = os.path.getsize(path)
-        self._map = np.memmap(path, dtype=np.uint8, mode="r") if size else b""
+        self._map = map_file(path)
         self.header = h = read_cine_header(path, self._map)
         self.raw = bool(raw)
         self.frames_in_file = self._check_images(size)

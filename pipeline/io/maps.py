@@ -44,6 +44,7 @@ __all__ = [
     "reduce_bands",
     "flip_maps",
     "FLIPS",
+    "MAP_MAGNITUDE_RANGE",
 ]
 
 FLIPS = ("none", "lr", "ud", "both")
@@ -79,6 +80,12 @@ class MapStream:
         return tuple(int(s) for s in self.maps.shape[1:])
 
 
+#: Map magnitudes outside this range are scaled to a peak of 1 on loading: the correlation kernels
+#: sum squares of map values over windows in float32 (largest 3.4e38, smallest normal 1.2e-38), so
+#: a map of 1e20 (or 1e-20) would overflow (or underflow) to a surface of zeros.
+MAP_MAGNITUDE_RANGE = (1e-15, 1e15)
+
+
 def reduce_bands(arr, bands="sum", name="maps"):
     """Reduce ``(T, h, w, bands)`` to ``(T, h, w)`` float32; ``(T, h, w)`` passes through.
 
@@ -111,6 +118,9 @@ def reduce_bands(arr, bands="sum", name="maps"):
     a = a.astype(np.float32)
     if not np.isfinite(a).all():
         raise InputError(f"{name} must be finite; it contains NaN or inf")
+    peak = float(np.abs(a).max())
+    if peak > MAP_MAGNITUDE_RANGE[1] or 0.0 < peak < MAP_MAGNITUDE_RANGE[0]:
+        a /= np.float32(peak)  # a positive scale: no normalised correlation score changes
     return a
 
 

@@ -34,7 +34,7 @@ import numpy as np
 from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.io.cfa import check_pattern, demosaic_luminance
 
-__all__ = ["MrawHeader", "read_header", "MrawFile", "pack12", "unpack12", "write_mraw"]
+__all__ = ["MrawHeader", "read_header", "MrawFile", "map_file", "pack12", "unpack12", "write_mraw"]
 
 
 @dataclass
@@ -56,6 +56,25 @@ class MrawHeader:
     def frame_bytes(self):
         return self.width * self.height * self.bits // 8
 
+
+
+def map_file(path):
+    """The bytes of a file as a read-only memory map ``(size,)`` uint8 (an empty file: an empty array).
+
+    Raises
+    ------
+    InputError
+        The file cannot be mapped (an address-space limit, say), naming the file and its size.
+    """
+    size = os.path.getsize(path)
+    if size == 0:
+        return np.zeros(0, np.uint8)
+    try:
+        return np.memmap(path, dtype=np.uint8, mode="r")
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise InputError(f"{path}: cannot memory-map its {size} bytes ({reason}); "
+                         "raise the address-space limit (ulimit -v)") from None
 
 def _cih_text(path):
     raw = {}
@@ -228,7 +247,7 @@ class MrawFile:
         if self.frames_in_file == 0:
             raise InputError(f"{self.path}: {size} bytes, not one whole frame of the {h.frame_bytes} bytes that "
                              f"{self.header_path} gives ({h.width} x {h.height} pixels at {h.bits} bit)")
-        self._map = np.memmap(self.path, dtype=np.uint8, mode="r") if size else np.zeros(0, np.uint8)
+        self._map = map_file(self.path)
         self.dtype = np.dtype(np.uint8 if h.bits == 8 else np.uint16)
         if h.pattern and not self.raw:
             self.dtype = np.dtype(np.float32)

@@ -121,15 +121,16 @@ class Source:
             if native.ndim == 4:
                 return luminance(native)
             return native
-        if native.ndim == 4:
-            return native.astype(np.uint8, copy=False)
+        # 8-bit colour frames: values with more than 8 significant bits keep their top 8
+        # (integers shift, float luminance of a deeper raw plane divides by the same power of two)
+        shift = max(self.bit_depth - 8, 0)
         if native.dtype == np.uint8:
             g = native
-        elif native.dtype == np.uint16:
-            g = (native >> max(self.bit_depth - 8, 0)).clip(0, 255).astype(np.uint8)
+        elif np.issubdtype(native.dtype, np.integer):
+            g = (native >> shift).clip(0, 255).astype(np.uint8)
         else:
-            g = np.clip(np.rint(native), 0, 255).astype(np.uint8)
-        return np.repeat(g[..., None], 3, axis=-1)
+            g = np.clip(np.rint(native / (1 << shift)), 0, 255).astype(np.uint8)
+        return g if g.ndim == 4 else np.repeat(g[..., None], 3, axis=-1)
 
     def _times(self, start, T):
         idx = np.arange(start, start + T, dtype=np.float64)
