@@ -19,7 +19,7 @@
 # --dry-run prints the commands and checks the checkout without running anything (works without a GPU).
 # For a rehearsal elsewhere: TEST_ARCH (default cuda), BENCH_ARCHS (default cpu,cuda) and PYTEST_ARGS (extra
 # pytest arguments, e.g. a test file) change what runs, e.g.
-#   TEST_ARCH=cpu BENCH_ARCHS=cpu PYTEST_ARGS=tests/test_bench_harness.py bash bench/device.sh --quick iir
+#   TEST_ARCH=cpu BENCH_ARCHS=cpu PYTEST_ARGS=tests/bench/test_bench_harness.py bash bench/device.sh --quick iir
 set -uo pipefail
 
 DRY=0

@@ -6,7 +6,7 @@ which merges gray levels), and do not validate the header; ``cinereader`` (the c
 needs numba and pandas. Neither memory-maps, neither says what is wrong with a bad file. This module
 is small, memory-maps the file like the MRAW reader, returns the values the camera stored, and turns
 every inconsistent header field into one :class:`~vibrotrack.pipeline.errors.InputError` line that
-names the file and the field, before anything large is allocated. ``tests/test_cine.py`` checks it
+names the file and the field, before anything large is allocated. ``tests/pipeline/io/test_cine.py`` checks it
 bit-exact against pycine-lite on a real recording.
 
 Layout (all little-endian):

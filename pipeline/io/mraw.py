@@ -15,7 +15,7 @@ mosaic, one colour per pixel; the pattern comes from the header's ``Bayer Patter
 ``imageDataInfo/colorInfo/bayerPattern``), one of RGGB, BGGR, GRBG, GBRG, or from the reader's
 ``bayer=`` argument, and :mod:`.cfa` demosaics the frames to luminance (``raw=True`` keeps the
 mosaic plane). Interpolated colour (``Color Type : Color``) is refused. Every header field used is
-validated; an error names the file and the key. pyMRAW (GPL) is not used; ``tests/test_sources.py``
+validated; an error names the file and the key. pyMRAW (GPL) is not used; ``tests/pipeline/io/test_sources.py``
 checks this reader bit-exact against it on a real recording.
 
 The frames are memory-mapped: reading frame ``i`` touches only its bytes. A file shorter than the

@@ -16,7 +16,7 @@ from vibrotrack.pipeline.io.cfa import mosaic
 from vibrotrack.pipeline.io.mraw import read_header, write_mraw
 from vibrotrack.pipeline.io.sources import MrawSource, luminance, open_source
 
-BEAM = os.path.join(os.path.dirname(__file__), "data", "realdata", "data_showcase.cih")
+BEAM = os.path.join(os.path.dirname(__file__), "..", "..", "data", "realdata", "data_showcase.cih")
 
 
 def test_real_mraw_matches_pymraw_bit_exact():

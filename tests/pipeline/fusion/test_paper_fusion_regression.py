@@ -8,7 +8,7 @@ paper-rule tracker on it, in several configurations (:data:`CONFIGS`), for the O
 matcher (positions and gate decisions exactly; scores, spreads and weights to float32 rounding,
 since the kernel's summation order depends on the arch).
 
-The file was written by :func:`expected` (``python tests/test_paper_fusion_regression.py``) from
+The file was written by :func:`expected` (``python tests/pipeline/fusion/test_paper_fusion_regression.py``) from
 the tracker of docs/method.md §2 before the adaptive rule was added beside it; regenerate it only
 when the paper's rule itself is meant to change.
 """
@@ -20,7 +20,7 @@ import pytest
 
 from vibrotrack.pipeline.fusion.trackers import FusionTracker
 
-DATA = Path(__file__).parent / "data" / "paper_fusion_regression.npz"
+DATA = Path(__file__).parents[2] / "data" / "paper_fusion_regression.npz"
 
 #: Tracker options exercised: the paper's defaults, the fused estimate fed back, a blended template
 #: update, a restricted search, the acoustic map matched on a half-size grid.

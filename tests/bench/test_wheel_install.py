@@ -17,7 +17,7 @@ import pytest
 
 from conftest import ARCH
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: what the wheel is built from: the project file, the long description and the mapped packages
 SOURCES = ["pyproject.toml", "README.md", "kernels", "pipeline", "bench"]
 

@@ -17,7 +17,7 @@ from vibrotrack.pipeline.io.cfa import mosaic
 from vibrotrack.pipeline.io.cine import LINLUT, CineFile, CineTimestampWarning, unpack10
 from vibrotrack.pipeline.io.sources import CineSource, luminance, open_source
 
-CINE = os.path.join(os.path.dirname(__file__), "data", "realdata", "data_small_cine.cine")
+CINE = os.path.join(os.path.dirname(__file__), "..", "..", "data", "realdata", "data_small_cine.cine")
 
 
 def _open_real():

@@ -13,7 +13,7 @@ import ast
 import importlib
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: source folder -> package name
 PACKAGES = {"kernels": "vibrotrack.kernels", "pipeline": "vibrotrack.pipeline"}
 CLI = "vibrotrack.pipeline.cli"

@@ -357,14 +357,14 @@ def test_single_launch_one_thread(rng, tmp_path, arch):
     np.savez(tmp_path / "case.npz", *case)
     code = (
         "import sys, numpy as np\n"
-        "sys.path.insert(0, sys.argv[1])\n"
+        "sys.path[:0] = sys.argv[1].split('|')\n"
         "from vibrotrack import kernels\n"
         "from test_ncc import _one_launch_results\n"
         "kernels.init('cpu', cpu_max_num_threads=1)\n"
         "z = np.load(sys.argv[2])\n"
         "np.savez(sys.argv[3], *_one_launch_results(*[z[f'arr_{i}'] for i in range(4)]))\n"
     )
-    subprocess.run([sys.executable, "-c", code, str(Path(__file__).parent), str(tmp_path / "case.npz"),
+    subprocess.run([sys.executable, "-c", code, f"{Path(__file__).parent}|{Path(__file__).parents[1]}", str(tmp_path / "case.npz"),
                     str(tmp_path / "out.npz")], check=True, capture_output=True, timeout=600)
     got = np.load(tmp_path / "out.npz")
     for i, b in enumerate(_one_launch_results(*case)):

@@ -13,7 +13,7 @@ from vibrotrack.pipeline.io.outputs import read_track
 from vibrotrack.pipeline.io.sources import open_source
 from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
 
-BEAM = os.path.join(os.path.dirname(__file__), "data", "realdata", "data_showcase.cih")
+BEAM = os.path.join(os.path.dirname(__file__), "..", "..", "data", "realdata", "data_showcase.cih")
 
 
 def _trailing(filt, x, n):

@@ -10,7 +10,7 @@ Cases (rows D1-D13 of the hostile-user campaign, then each promise built for the
 * D4  a full disk leaves ``track.csv`` row-complete, and the message names the file (a real tmpfs
       where one can be mounted; a file object that refuses writes everywhere); so do the summaries.
 * D5  every CIH / CIHX field the reader uses is checked (hypothesis over the CIHX fields; the CIH
-      fields in tests/test_mraw_bayer.py).
+      fields in tests/pipeline/io/test_mraw_bayer.py).
 * D6  a second run on a held OUT is refused naming the holder's PID; a dead holder's lock is taken over.
 * D7  files of an earlier run that a rerun does not write (figures, boxes_NAME.txt) are removed.
 * D8  a NaN frame in a .npy keeps the frames before it and names the frame.
@@ -45,7 +45,7 @@ from vibrotrack.pipeline.cli import main
 from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.io.outputs import LOCK_NAME, STAGING_NAME, TRACK_HEADER
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FPS, F0, HW = 1000.0, 100.0, 20.0
 P = ["--fps", str(FPS), "--f0", str(F0), "--half-width", str(HW), "--theta1", "10", "--no-progress"]
 
@@ -370,7 +370,7 @@ def _pytest_on(arch, require):
     if require:
         env["VIBROTRACK_REQUIRE_ARCH"] = "1"
     return subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-rs",
-                           "tests/test_metrics.py"], cwd=ROOT, env=env, capture_output=True, text=True,
+                           "tests/pipeline/fusion/test_metrics.py"], cwd=ROOT, env=env, capture_output=True, text=True,
                           timeout=300)
 
 
