@@ -20,6 +20,7 @@ _LAZY = {
     # template-matching fusion tracking
     "TemplateTracker": ".fusion.trackers",
     "FusionTracker": ".fusion.trackers",
+    "AdaptiveParameters": ".fusion.adaptive",
     "fusion_weights": ".fusion.trackers",
     "make_tracker": ".fusion.baselines",
     "available_trackers": ".fusion.baselines",
@@ -50,6 +51,7 @@ _LAZY = {
     "acoustic_to_folder": ".acoustic.folder",
     "AcousticResult": ".acoustic.folder",
     "make_av_sequence": ".synth.av",
+    "make_stress_sequence": ".synth.stress",
     "read_boxes": ".io.boxes",
     "write_boxes": ".io.boxes",
 }
