@@ -29,6 +29,27 @@ def _cv2_rgb_mean(img, tpl):
                                  cv2.TM_CCOEFF_NORMED) for c in range(3)) / 3.0
 
 
+def roofline_work(record):
+    """Bytes and operations per correlation output of a correlation record, counted for the direct
+    form of docs/method.md §2.1 (see :mod:`vibrotrack.bench.roofline`).
+
+    An output of a ``t x t`` template over ``c`` channels is ``2 t^2 c`` operations of the direct sum
+    (a multiply-add per template pixel and channel), plus its normalisation, counted 10 (window sum
+    and sum of squares from integral images, the variance, a square root, a division) per channel.
+    Bytes: the float32 output written (4) and the frame read once (its ``c`` bytes per pixel, spread
+    over the outputs). A spectral (FFT) method does fewer operations than this count, so its compute
+    fraction can pass 1: the column then says how far it beats the direct form's roof.
+    """
+    p = record["params"]
+    if "template" not in p or "x" not in record["size"]:
+        return None
+    w, h = (int(v) for v in record["size"].split("x"))
+    t, c = p["template"], p.get("channels", 1)
+    outputs = (h - t + 1) * (w - t + 1)
+    return {"unit": "output", "units_per_item": outputs, "bytes": 4 + c * w * h / outputs,
+            "ops": 2 * t * t * c + 10 * c}
+
+
 def run_suite(quick=False, sizes=None, templates=None, repeats=None):
     """Run the benchmark; returns a list of :func:`vibrotrack.bench.records.record` dicts.
 

@@ -78,24 +78,107 @@ def _taichi_llvm():
         return None
 
 
-def measure_bandwidth(megabytes=64, repeats=5):
+def measure_bandwidth(megabytes=64, repeats=5, threads=1):
     """Memory copy bandwidth in GB/s (bytes read plus bytes written), best of ``repeats`` NumPy copies.
 
-    One thread, arrays well beyond the last-level cache: the stream rate one core sustains, the
-    bound of a per-pixel streaming kernel that runs on one core.
+    Arrays well beyond the last-level cache. ``threads=1``: the stream rate one core sustains, the
+    bound of a streaming kernel that runs on one core. ``threads > 1``: each of ``threads`` Python
+    threads copies its own slice at the same time (NumPy releases the GIL while copying), the bound of
+    a streaming kernel that runs on that many cores.
     """
+    from concurrent.futures import ThreadPoolExecutor
+    from itertools import pairwise
+
     import numpy as np
 
     n = megabytes * (1 << 20) // 8
     src = np.ones(n)
     dst = np.empty_like(src)
     np.copyto(dst, src)  # first touch of the pages
+    cuts = np.linspace(0, n, threads + 1).astype(int)
+    parts = [(dst[a:b], src[a:b]) for a, b in pairwise(cuts)]
     best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        np.copyto(dst, src)
-        best = min(best, time.perf_counter() - t0)
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            list(pool.map(lambda p: np.copyto(*p), parts))
+            best = min(best, time.perf_counter() - t0)
     return round(2 * src.nbytes / best / 1e9, 2)
+
+
+#: Peak-throughput probe: every CPU thread runs ``CHAINS`` independent ``a = a * m + c`` chains on
+#: ``LANES``-float32 vectors (``m``, ``c`` runtime scalars, so nothing folds), which LLVM turns into
+#: fused multiply-adds, as many independent ones as it takes to hide their latency. Two floating-point
+#: operations per lane per step.
+PEAK_CHAINS, PEAK_LANES, PEAK_TASKS = 8, 16, 1024
+
+
+def vector_peak_here():
+    """GFLOP/s of the :data:`PEAK_CHAINS` multiply-add probe in this process (initialises Taichi on
+    the CPU: call it in a process of its own, as :func:`measure_vector_peak` does)."""
+    import numpy as np
+    import taichi as ti
+
+    ti.init(arch=ti.cpu, log_level=ti.ERROR)
+    C, L, tasks = PEAK_CHAINS, PEAK_LANES, PEAK_TASKS
+
+    def probe(steps, m, c, out):
+        for task in range(tasks):
+            a = ti.Matrix([[1.0 + 1e-3 * (i * L + lane) for lane in range(L)] for i in range(C)], ti.f32) + task
+            for _ in range(steps):
+                a = a * m + c
+            out[task] = a.sum()
+
+    # this module's annotations are strings (from __future__ import annotations); Taichi wants types
+    probe.__annotations__ = {"steps": ti.i32, "m": ti.f32, "c": ti.f32,
+                             "out": ti.types.ndarray(dtype=ti.f32, ndim=1)}
+    fma = ti.kernel(probe)
+
+    out = np.zeros(tasks, np.float32)
+    steps = 64
+    fma(steps, 0.999, 1e-4, out)  # compilation
+    while True:  # steps for >= 0.2 s a call
+        t0 = time.perf_counter()
+        fma(steps, 0.999, 1e-4, out)
+        if time.perf_counter() - t0 > 0.2:
+            break
+        steps *= 4
+    best = float("inf")
+    for _ in range(4):
+        t0 = time.perf_counter()
+        fma(steps, 0.999, 1e-4, out)
+        best = min(best, time.perf_counter() - t0)
+    return 2.0 * C * L * tasks * steps / best / 1e9
+
+
+def measure_vector_peak(timeout=180):
+    """Float32 GFLOP/s that Taichi's CPU code reaches on this host with every thread: a register-only
+    multiply-add loop (:data:`PEAK_CHAINS` chains of :data:`PEAK_LANES` lanes per thread), measured
+    in a subprocess (Taichi is initialised once per process). None if it cannot run.
+
+    This is the compute roof of the roofline: what code from the kernels' compiler, vector width and
+    thread pool achieves on pure multiply-adds (operations other than multiply-adds count one each,
+    so no real kernel reaches it).
+    """
+    import sys
+
+    code = "from vibrotrack.bench.host import vector_peak_here; print(vector_peak_here())"
+    try:
+        res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout)
+        return round(float(res.stdout.strip().splitlines()[-1]), 1) if res.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError, ValueError, IndexError):
+        return None
+
+
+def nominal_peak(isa, cores, mhz):
+    """Float32 GFLOP/s from the data sheet arithmetic: cores x GHz x lanes x 2 (a fused multiply-add)
+    x 2 (two FMA ports, as on Intel Haswell..Sapphire Rapids server cores and AMD Zen), lanes 16
+    with AVX-512, 8 with AVX2/FMA, 4 otherwise; None without the clock. The clock is the one
+    /proc/cpuinfo reports (base or current, not turbo), so this is a rough figure."""
+    if not mhz or not cores:
+        return None
+    lanes = 16 if "avx512f" in isa else 8 if "fma" in isa else 4
+    return round(cores * float(mhz) / 1e3 * lanes * 2 * 2, 1)
 
 
 def host_fingerprint(bandwidth=False):
@@ -104,15 +187,19 @@ def host_fingerprint(bandwidth=False):
     Parameters
     ----------
     bandwidth : bool
-        Measure the memory copy bandwidth (:func:`measure_bandwidth`, ~0.3 s) too.
+        Measure the roofline's limits too: copy bandwidth with one thread and with one thread per
+        core (:func:`measure_bandwidth`, ~1 s), and the vector peak (:func:`measure_vector_peak`, a
+        few seconds in a subprocess).
 
     Returns
     -------
     dict
         ``cpu_model``, ``vendor``, ``cpu_family``, ``model``, ``stepping``, ``cores`` (logical CPUs),
         ``isa`` (those of :data:`ISA_FLAGS` the CPU has), ``caches`` (:func:`read_caches`),
-        ``mhz``, ``taichi``, ``llvm``, ``memory_bandwidth_gbs`` (None unless measured) and
-        ``load_average`` (1-minute, when the fingerprint was taken).
+        ``mhz``, ``taichi``, ``llvm``, ``memory_bandwidth_gbs`` (one thread),
+        ``memory_bandwidth_all_cores_gbs``, ``vector_peak_gflops`` (measured), ``nominal_peak_gflops``
+        (:func:`nominal_peak`; the measured ones None unless measured) and ``load_average`` (1-minute,
+        when the fingerprint was taken).
     """
     info = read_cpuinfo()
     flags = set(info.get("flags", info.get("features", "")).split())
@@ -120,19 +207,24 @@ def host_fingerprint(bandwidth=False):
         load = round(os.getloadavg()[0], 2)
     except (OSError, AttributeError):
         load = None
+    isa = [f for f in ISA_FLAGS if f in flags]
+    cores = os.cpu_count()
     return {
         "cpu_model": info.get("model name") or platform.processor() or platform.machine() or None,
         "vendor": info.get("vendor_id"),
         "cpu_family": info.get("cpu family"),
         "model": info.get("model"),
         "stepping": info.get("stepping"),
-        "cores": os.cpu_count(),
-        "isa": [f for f in ISA_FLAGS if f in flags],
+        "cores": cores,
+        "isa": isa,
         "caches": read_caches(),
         "mhz": info.get("cpu mhz"),
         "taichi": _version("taichi"),
         "llvm": _taichi_llvm(),
         "memory_bandwidth_gbs": measure_bandwidth() if bandwidth else None,
+        "memory_bandwidth_all_cores_gbs": measure_bandwidth(threads=cores or 1) if bandwidth else None,
+        "vector_peak_gflops": measure_vector_peak() if bandwidth else None,
+        "nominal_peak_gflops": nominal_peak(isa, cores, info.get("cpu mhz")),
         "load_average": load,
     }
 

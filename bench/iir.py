@@ -39,6 +39,25 @@ def _frames_per_call(pixels, quick):
     return int(min(256, max(8, SAMPLES_PER_CALL // pixels)))
 
 
+def roofline_work(record):
+    """Bytes and operations per pixel-frame of a ``sosfilt_frames`` record (see :mod:`vibrotrack.bench.roofline`).
+
+    Bytes: the input pixel read (its type's size) and the float32 output written (4); the state, two
+    float32 delays per section, is moved three times a call (NumPy's transpose into the kernel's
+    pixel-group layout, the kernel's own read and write, the transpose back: each a read and a
+    write), over the ``frames_per_call`` frames. Operations: the cast to float32 (1) and 9 per section
+    (transposed direct form II: ``b0 x + z0`` 2, ``b1 x - a1 y + z1`` 4, ``b2 x - a2 y`` 3; a
+    multiply-add counts 2).
+    """
+    if not record.get("pixels"):
+        return None
+    p = record["params"]
+    itemsize = np.dtype(p.get("dtype", "uint8")).itemsize
+    state = 2 * p["sections"] * 4
+    return {"unit": "pixel-frame", "units_per_item": record["pixels"],
+            "bytes": itemsize + 4 + 3 * 2 * state / p["frames_per_call"], "ops": 1 + 9 * p["sections"]}
+
+
 def run_suite(quick=False, sizes=None, repeats=5):
     """Time the IIR kernel and its references.
 

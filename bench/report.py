@@ -14,6 +14,7 @@ from pathlib import Path
 from vibrotrack.bench import HarnessError
 from vibrotrack.bench.host import host_key, host_label, machine_identity
 from vibrotrack.bench.records import is_reference
+from vibrotrack.bench.roofline import roofline_table
 
 #: the vibration paper, Table 1 (docs/method.md §1): whole feature on an i7-4820K (2013), p = 4, CPU
 PAPER_TABLE1 = {
@@ -383,6 +384,22 @@ def _peer_table(rows, run_doc):
                                   "ours / fastest reference"])
 
 
+def _measured(value, unit):
+    return f"{value:g} {unit}" if value else "not measured"
+
+
+def _roofline_section(rows, host):
+    """The host's roofline over every suite's records (empty when no suite declares its work)."""
+    table = roofline_table(rows, host, skip_params=("fs", "f0", "half_width"))
+    if not table:
+        return []
+    return ["### Roofline", "",
+            "Bytes and operations per unit of work are declared beside each suite (`roofline_work` in "
+            "`bench/<suite>.py`, derivations in its docstring); the memory roof is the bandwidth over the "
+            "bytes, the compute roof the vector peak over the operations, and the fraction is the measured "
+            "rate over the lower of the two (`vibrotrack.bench.roofline`).", "", table, ""]
+
+
 def _fingerprint_table(host):
     if host.get("recorded") is False:
         return describe_host(host)
@@ -394,6 +411,11 @@ def _fingerprint_table(host):
             ["vector ISA (from /proc/cpuinfo)", " ".join(host.get("isa") or ()) or "none of those looked for"],
             ["caches (cpu0)", caches],
             ["memory copy bandwidth, one thread", f"{bw:g} GB/s" if bw else "not measured"],
+            ["memory copy bandwidth, one thread per core", _measured(host.get("memory_bandwidth_all_cores_gbs"), "GB/s")],
+            ["vector peak, float32 multiply-adds on every thread (Taichi)",
+             _measured(host.get("vector_peak_gflops"), "GFLOP/s")],
+            ["nominal vector peak (cores x clock x lanes x 2 FMA ports x 2)",
+             _measured(host.get("nominal_peak_gflops"), "GFLOP/s")],
             ["Taichi / LLVM", f"{host.get('taichi')} / {host.get('llvm')}"],
             ["load average at the start", host.get("load_average")]]
     return markdown_table(rows, ["", "this host"])
@@ -430,6 +452,7 @@ def render_performance_page(run_doc, source=None, rel_to=None):
         out += [f"## Host: {host.get('cpu_model')}, {host.get('cores')} cores", "", _fingerprint_table(host), ""]
         out += _backends_line(sub) + [""]
         rows_all = flat_records(sub)
+        out += _roofline_section(rows_all, host)
         for suite in sub["suites"]:
             rows = [r for r in rows_all if r["suite"] == suite]
             if not rows:

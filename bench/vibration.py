@@ -106,6 +106,64 @@ class WholeArrayFeature:
         return K, G, count, cx, cy, box
 
 
+def state_bytes(itemsize, sections, n0, nf):
+    """Bytes of per-pixel state of the fused CPU kernel (``VibrationFeature`` of ``kernels/_vibration/feature.py``).
+
+    Filter delays ``2 sections`` float32; the extrema windows of the raw frame (``2 n0`` of the input
+    type) and of the band-passed one (``2 n0`` float32); the sums: with integer input whose
+    ``nf``-frame sum is exact in float32 a ring of ``nf`` raw ranges (input type) and ``nf`` float32
+    block sums of ``G``, otherwise ``2 nf`` float32 block sums (and a one-row ring, unused); running max/min of the block (2 of the
+    input type, 4 float32 for ``g`` and the sums) and the lane table (3 int32: x, y, is-a-pixel).
+    """
+    int_k = itemsize < 4 and nf * (2 ** (8 * itemsize) - 1) < 2 ** 24
+    sums = nf * itemsize + nf * 4 if int_k else itemsize + 2 * nf * 4
+    return 2 * sections * 4 + 2 * n0 * itemsize + 2 * n0 * 4 + sums + 2 * itemsize + 4 * 4 + 3 * 4
+
+
+def feature_ops(sections, n0, nf, int_k):
+    """Arithmetic operations per pixel-frame of the fused feature, by term (a lane operation each;
+    a multiply-add counts 2, as in the peak).
+
+    * cast of the input to float32: 1;
+    * band-pass, per section (transposed direct form II): ``b0 g + z0`` (2), ``b1 g - a1 y + z1`` (4),
+      ``b2 g - a2 y`` (3): 9;
+    * trailing extrema of ``I`` and ``g``: the block's running max and min (4) and the max/min with
+      the previous block's suffix (4); the suffixes rebuilt once per block, ``4 (n0 - 1) / n0`` a frame;
+    * ranges ``I_A``, ``g_A``: 2;
+    * trailing sums: with the integer ring (``int_k``) ``K`` costs add, subtract and three casts (5),
+      else 2 adds and the block rebuild ``(nf - 1) / nf``; ``G`` 2 adds and ``(nf - 1) / nf``;
+    * the two means (divisions): 2; the ratio (compare, two selects, a division): 4;
+    * the thresholds and the count (2 compares, 2 ands, the sum): 5.
+    """
+    rebuild = (nf - 1) / nf
+    k_sum = 5 if int_k else 2 + rebuild
+    return 1 + 9 * sections + 8 + 4 * (n0 - 1) / n0 + 2 + k_sum + 2 + rebuild + 2 + 4 + 5
+
+
+def roofline_work(record):
+    """Bytes and operations per pixel-frame of a ``VibrationFeature`` record (see :mod:`vibrotrack.bench.roofline`).
+
+    Bytes: the frame's pixel is read once by the kernel (the input type's size); where the frame's
+    size would alias in the L1 cache (a multiple of 4 KiB) ``process`` first copies the chunk into
+    padded rows (read and write: twice more); and every call reads and writes the whole per-pixel
+    state once (:func:`state_bytes`, twice, over the ``chunk_frames`` frames of the call). Only the
+    Taichi records have a roofline (the references' own layouts differ).
+    """
+    if record["kernel"] != "VibrationFeature" or not record.get("pixels"):
+        return None
+    p = record["params"]
+    itemsize = np.dtype(p.get("dtype", "uint8")).itemsize
+    from vibrotrack.kernels._vibration.feature import _FUSED_LANES, _group_padding, _int_k
+
+    groups = -(-record["pixels"] // _FUSED_LANES)
+    unit = _FUSED_LANES * itemsize
+    padded = _group_padding(groups * unit, unit) > 0
+    state = state_bytes(itemsize, p["sections"], p["n0"], p["nf"])
+    nbytes = itemsize * (3 if padded else 1) + 2 * state / p["chunk_frames"]
+    ops = feature_ops(p["sections"], p["n0"], p["nf"], _int_k(np.dtype(p.get("dtype", "uint8")), p["nf"]))
+    return {"unit": "pixel-frame", "units_per_item": record["pixels"], "bytes": nbytes, "ops": ops}
+
+
 def _bench_one(n, quick):
     from vibrotrack import kernels
     from vibrotrack.kernels import reference as ref

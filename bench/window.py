@@ -33,6 +33,28 @@ SAMPLES_PER_CALL = 1 << 22
 KERNELS = {"move_max": (N_EXTREMA, np.uint8), "move_min": (N_EXTREMA, np.uint8), "move_mean": (N_MEAN, np.float32)}
 
 
+def roofline_work(record):
+    """Bytes and operations per pixel-frame of a ``move_max``/``move_min``/``move_mean`` record
+    (see :mod:`vibrotrack.bench.roofline`).
+
+    Bytes: the input pixel read (its type's size) and the kernel's float32 output written (4); for
+    integer input the extrema are cast back to the input type (4 read, the type's size written). The
+    state, a block of ``n`` float32 and a running prefix per pixel, is copied by the wrapper (the
+    caller's state stays valid) and read and written by the kernel: ``4 * 4 (n + 1)`` bytes a call,
+    over the ``frames_per_call`` frames. Operations: the cast to float32 (1); the running aggregate
+    and its combination with the previous block's suffix (2) and the suffixes rebuilt once a block
+    (``(n - 1) / n`` a frame); the mean's division (1); the cast back of integer extrema (1).
+    """
+    if not record.get("pixels") or record["kernel"] not in KERNELS:
+        return None
+    p = record["params"]
+    n, itemsize = p["n"], np.dtype(p["dtype"]).itemsize
+    cast_back = record["kernel"] != "move_mean" and itemsize < 4
+    nbytes = itemsize + 4 + (4 + itemsize if cast_back else 0) + 4 * 4 * (n + 1) / p["frames_per_call"]
+    ops = 1 + 2 + (n - 1) / n + (1 if record["kernel"] == "move_mean" else 0) + (1 if cast_back else 0)
+    return {"unit": "pixel-frame", "units_per_item": record["pixels"], "bytes": nbytes, "ops": ops}
+
+
 def _frames_per_call(pixels, quick):
     if quick:
         return 8
