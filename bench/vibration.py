@@ -28,23 +28,31 @@ FS, F0, HW, N0, NF = 2000.0, 110.0, 10.0, 18, 72
 SIZES = (64, 128, 256, 512, 1024, 2048)
 
 
-def _frames(n, T, seed=0):
+def _frames(n, T, seed=0, block=16):
+    """``(T, n, n)`` uint8 frames: noise around 100 and a square patch vibrating at 111 Hz, made
+    ``block`` frames at a time (a float32 stack of 256 frames of 2048x2048 would take 4 GB)."""
     rng = np.random.default_rng(seed)
-    t = np.arange(T) / FS
-    f = 100 + 10 * rng.standard_normal((T, n, n), dtype=np.float32)
+    out = np.empty((T, n, n), np.uint8)
     c = n // 2
     r = max(1, n // 16)
-    f[:, c - r:c + r, c - r:c + r] += (60 * np.sin(2 * np.pi * 111 * t)).astype(np.float32)[:, None, None]
-    return np.clip(f, 0, 255).astype(np.uint8)
+    wave = (60 * np.sin(2 * np.pi * 111 * np.arange(T) / FS)).astype(np.float32)
+    for a in range(0, T, block):
+        f = 100 + 10 * rng.standard_normal((min(block, T - a), n, n), dtype=np.float32)
+        f[:, c - r:c + r, c - r:c + r] += wave[a:a + block, None, None]
+        out[a:a + block] = np.clip(f, 0, 255)
+    return out
 
 
 def _chunk_frames(n, quick):
-    """Frames per timed call. Long chunks matter: each call streams every pixel's state (~0.9 kB)
-    through memory once, so short chunks at big frames are memory-bound (measured: 32-frame chunks
-    at 512x512 ran at about half the speed of 256-frame ones)."""
+    """Frames per timed call: the same at every size, so that pixels/s compare across sizes. Each call
+    reads and writes every pixel's state once (:func:`state_bytes`, ~0.6 kB a pixel for uint8), which
+    costs as much as ~100 frames of the kernel's own work at 512x512 on a 2-core host: per-frame cost
+    falls with longer chunks (measured on a 2.0 GHz Xeon, one thread: 36, 86 and 124 Mpixel-frames/s
+    for chunks of 32, 128 and 512 frames), and a size measured with shorter chunks looks slower per
+    pixel. 256 frames of 2048x2048 are 1 GiB, the kernel's padded copy another and its state 2.4 GB."""
     if quick:
         return 64 if n <= 512 else 16
-    return 256 if n <= 1024 else 64
+    return 256
 
 
 def _trailing(filter1d, x, history, n):
@@ -170,25 +178,24 @@ def _bench_one(n, quick):
 
     sos = signal.butter(2, [F0 - HW, F0 + HW], btype="bandpass", fs=FS, output="sos")
     T = _chunk_frames(n, quick)
-    frames = _frames(n, 2 * T)
+    frames = _frames(n, T)  # fed again and again: a stream whose content repeats every T frames
     params = {"dtype": "uint8", "fs": FS, "f0": F0, "half_width": HW, "sections": 2, "n0": N0, "nf": NF,
               "chunk_frames": T}
     out = []
     feat = kernels.VibrationFeature(sos, (n, n), N0, NF, 30, 0.5)
     t0 = time.perf_counter()
-    feat.process(frames[:T])  # first chunk: compilation, allocation, fresh state
+    feat.process(frames)  # first chunk: compilation, allocation, fresh state
     first = time.perf_counter() - t0
-    chunk = frames[T:]
-    timing = time_call(lambda: feat.process(chunk), repeats=5, warmup=1,
+    timing = time_call(lambda: feat.process(frames), repeats=5, warmup=1,
                        min_time=0.5 if quick else 2.0)
     out.append(record("vibration", "VibrationFeature", "taichi", f"{n}x{n}", timing, T, "frames/s",
                       params=params, compile_s=max(first - timing["median_s"], 0.0), pixels=n * n))
     if references_wanted():
         Tr = int(max(4, min(T, (2**19 if quick else 2**21) // (n * n))))
-        rchunk = frames[T:T + Tr]
+        rchunk = frames[:Tr]
         for impl, peer, source in (("scipy", ref.VibrationFeature(sos, (n, n), N0, NF, 30, 0.5), ref.VibrationFeature),
                                    ("scipy-f32", WholeArrayFeature(sos, N0, NF, 30, 0.5), WholeArrayFeature)):
-            peer.process(frames[:Tr])
+            peer.process(rchunk)
             rt = time_call(lambda: peer.process(rchunk), repeats=5, warmup=0 if n >= 1024 else 1, sync=False)
             out.append(record("vibration", "VibrationFeature", impl, f"{n}x{n}", rt, Tr, "frames/s",
                               params={**params, "chunk_frames": Tr}, pixels=n * n, source=source))
