@@ -190,11 +190,12 @@ def _bench_one(n, quick):
                        min_time=0.5 if quick else 2.0)
     out.append(record("vibration", "VibrationFeature", "taichi", f"{n}x{n}", timing, T, "frames/s",
                       params=params, compile_s=max(first - timing["median_s"], 0.0), pixels=n * n))
+    del feat  # its state (2.4 GB at 2048x2048), before the references make theirs
     if references_wanted():
-        Tr = int(max(4, min(T, (2**19 if quick else 2**21) // (n * n))))
+        Tr = int(max(2, min(T, (2**19 if quick else 2**21) // (n * n))))
         rchunk = frames[:Tr]
-        for impl, peer, source in (("scipy", ref.VibrationFeature(sos, (n, n), N0, NF, 30, 0.5), ref.VibrationFeature),
-                                   ("scipy-f32", WholeArrayFeature(sos, N0, NF, 30, 0.5), WholeArrayFeature)):
+        for impl, source in (("scipy", ref.VibrationFeature), ("scipy-f32", WholeArrayFeature)):
+            peer = source(sos, (n, n), N0, NF, 30, 0.5) if impl == "scipy" else source(sos, N0, NF, 30, 0.5)
             peer.process(rchunk)
             rt = time_call(lambda: peer.process(rchunk), repeats=5, warmup=0 if n >= 1024 else 1, sync=False)
             out.append(record("vibration", "VibrationFeature", impl, f"{n}x{n}", rt, Tr, "frames/s",
