@@ -54,6 +54,8 @@ _LAZY = {
     "make_stress_sequence": ".synth.stress",
     "read_boxes": ".io.boxes",
     "write_boxes": ".io.boxes",
+    # compiling the kernels ahead of the first run
+    "warm_up": ".warmup",
 }
 
 __all__ = sorted(["InputError", *_LAZY])

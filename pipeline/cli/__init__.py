@@ -16,7 +16,7 @@ import sys
 import warnings
 
 # Sub-command modules, in the order `vibrotrack --help` lists them.
-COMMANDS = ["demo", "locate", "track", "acoustic", "synth", "inspect", "bench", "batch", "experiments", "info"]
+COMMANDS = ["demo", "locate", "track", "acoustic", "synth", "inspect", "bench", "batch", "experiments", "warmup", "info"]
 
 
 def _version():

@@ -13,6 +13,7 @@ import time
 
 from vibrotrack.pipeline.cli import add_arch_argument
 from vibrotrack.pipeline.vibration.demo import demo_to_folder
+from vibrotrack.pipeline.vibration.folder import rate_text
 
 __all__ = ["register", "run"]
 
@@ -34,9 +35,10 @@ def run(args):
     size = args.size
     print(f"vibrotrack demo: {res.scene['n_frames']} frames {size}x{size} at 2000 fps (a 37 rps fan moving over "
           f"blade wallpaper, distractors at 44 and 26 rps) rendered in {res.render_s:.1f} s")
-    print(f"  localised on {s['arch']} at {s['processing_fps']:.0f} frames/s ({s['feature_impl']}); "
+    print(f"  localised on {s['arch']} ({s['feature_impl']}): "
           f"{s['frames_detected']} of {s['frames']} frames with a detection, median distance to the true centre "
           f"{res.median_error_px:.2f} px" if res.median_error_px is not None else "  no detection (unexpected)")
+    print(f"  {rate_text(s)}")
     print(f"  frames whose box covers a distractor fan: {res.frames_on_distractor}")
     print(f"  wrote {args.out}/: scene.npy (+ .csv truth, .json), track.csv, summary.json, "
           + ", ".join(os.path.basename(p) for p in res.locate.paths.get("figures", []))

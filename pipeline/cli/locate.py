@@ -10,7 +10,7 @@ command exits with status 2 and the error on one line.
 from __future__ import annotations
 
 from vibrotrack.pipeline.cli import add_arch_argument, add_parameters, parameter_values, warnings_printed
-from vibrotrack.pipeline.vibration.folder import LOCATE_PARAMETERS, locate_to_folder
+from vibrotrack.pipeline.vibration.folder import LOCATE_PARAMETERS, locate_to_folder, rate_text
 
 __all__ = ["register", "run"]
 
@@ -32,7 +32,8 @@ def run(args):
     with warnings_printed("locate"):
         res = locate_to_folder(args.input, args.out, arch=args.arch, **parameter_values(args, LOCATE_PARAMETERS))
     s = res.summary
-    print(f"vibrotrack locate: {s['frames']} frames ({s['frames_detected']} with a detection) at "
-          f"{s['processing_fps']:.0f} frames/s on {s['arch']}; wrote {args.out}/track.csv, summary.json"
+    print(f"vibrotrack locate: {s['frames']} frames ({s['frames_detected']} with a detection) on {s['arch']}; "
+          f"wrote {args.out}/track.csv, summary.json"
           + (", overlay.mp4" if "video" in res.paths else "") + (", figures" if "figures" in res.paths else ""))
+    print(f"  {rate_text(s)}")
     return 0

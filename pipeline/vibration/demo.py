@@ -22,6 +22,8 @@ __all__ = ["DemoResult", "demo_to_folder"]
 
 #: Frame rate of the demo scene, frames per second.
 DEMO_FPS = 2000.0
+#: The localiser's parameters for the demo scene: the fan's 111 Hz flicker, short windows.
+DEMO_LOCATE = {"f0": 110.0, "half_width": 10.0, "t0": 0.009, "dtf": 0.036, "theta1": 30.0, "theta2": 0.5}
 #: The scene files :func:`demo_to_folder` writes beside the localisation's.
 DEMO_SCENE_FILES = ("scene.npy", "scene.csv", "scene.json")
 
@@ -105,8 +107,7 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
         render_s = time.perf_counter() - t0
         truth_tab = np.genfromtxt(scene["truth"], delimiter=",", names=True)
         truth = {"time_s": truth_tab["frame"] / DEMO_FPS, "cx": truth_tab["cx"], "cy": truth_tab["cy"]}
-        located = locate_to_folder(scene["frames"], out, f0=110.0, half_width=10.0, t0=0.009, dtf=0.036,
-                                   theta1=30.0, theta2=0.5, figures=True, video=video, truth=truth,
+        located = locate_to_folder(scene["frames"], out, **DEMO_LOCATE, figures=True, video=video, truth=truth,
                                    title="demo: 37 rps fan, f0 = 110 +- 10 Hz", progress=False, arch=arch,
                                    folder=folder)
         tab = read_track(folder.path("track.csv"))  # the centroids as written (3 decimals)

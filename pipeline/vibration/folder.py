@@ -32,7 +32,7 @@ from vibrotrack.pipeline.parameters import (Parameter, byte_size, default_max_me
                                             text)
 
 __all__ = ["LOCATE_PARAMETERS", "LOCATE_OUTPUTS", "LocateResult", "locate_to_folder", "default_map_frames",
-           "memory_plan"]
+           "memory_plan", "rate_text"]
 
 #: Every file :func:`locate_to_folder` can write into its output folder.
 LOCATE_OUTPUTS = ("track.csv", "summary.json", "overlay.mp4", "maps.png", "timeseries.png", "trajectory.png")
@@ -185,8 +185,73 @@ def _range_hint(frames, theta1, dtype):
             "(an amplitude in gray levels): no pixel can be detected; scale the frames to 0..255 or lower theta1")
 
 
-def _run_summary(result, loc, broke, wall):
-    """The measured part of ``summary.json``."""
+class _FirstResult:
+    """When the first chunk's result came, and the rate of the frames after it (wall clock)."""
+
+    def __init__(self):
+        self.t_start = time.perf_counter()
+        self.seconds = self.frames = self.t_after = self.t_end = None
+
+    def chunk_done(self, n_frames):
+        """Called as each chunk's result arrives (before it is written), with its frame count."""
+        now = time.perf_counter()
+        if self.seconds is None:
+            self.seconds, self.frames = now - self.t_start, int(n_frames)
+
+    def chunk_written(self):
+        now = time.perf_counter()
+        if self.t_after is None:
+            self.t_after = now
+        self.t_end = now
+
+    def summary(self, n_frames):
+        """``first_result`` (``seconds``, ``frames``) and ``frames_per_second`` (``None``: not measured)."""
+        later = n_frames - (self.frames or 0)
+        span = None if self.t_after is None else self.t_end - self.t_after
+        first = None if self.seconds is None else {"seconds": self.seconds, "frames": self.frames}
+        return {"first_result": first, "frames_per_second": later / span if later > 0 and span else None}
+
+
+#: Seconds of first-result delay beyond the steady rate (and beyond half the first result's time) above
+#: which the printed line names compilation: a process that loads cached kernels still spends a few
+#: seconds preparing them, more on a busy machine.
+_COMPILE_NOTE_S = 5.0
+
+
+def rate_text(summary):
+    """The time to the first result and the rate after it, for the commands' printed line.
+
+    Parameters
+    ----------
+    summary : dict
+        ``summary.json`` of :func:`locate_to_folder` (``first_result``, ``frames_per_second``).
+
+    Returns
+    -------
+    str
+        For example ``"first result (256 frames) after 9.1 s, about 8.3 s of it most likely kernel
+        compilation on first use (`vibrotrack warmup` does it once); then 1250 frames/s"``. The delay
+        is what the first chunk took beyond the rate of the frames after it, named compilation when
+        it exceeds :data:`_COMPILE_NOTE_S` and half the first result's time.
+    """
+    if not summary.get("first_result"):
+        return "no frame processed"
+    first, n = summary["first_result"]["seconds"], summary["first_result"]["frames"]
+    rate = summary.get("frames_per_second")
+    text = f"first result ({n} frames) after {first:.1f} s"
+    hint = "kernel compilation on first use (`vibrotrack warmup` does it once)"
+    if rate:
+        extra = first - n / rate
+        if extra > max(_COMPILE_NOTE_S, first / 2):
+            text += f", about {extra:.1f} s of it most likely {hint}"
+        return text + f"; then {rate:.0f} frames/s (reading, computing and writing)"
+    if first > _COMPILE_NOTE_S:
+        text += f", including any {hint}"
+    return text
+
+
+def _run_summary(result, loc, broke, wall, first):
+    """The measured part of ``summary.json``; ``first``: :class:`_FirstResult` of the run."""
     from vibrotrack import kernels
     from vibrotrack.pipeline.io.outputs import versions
 
@@ -197,6 +262,7 @@ def _run_summary(result, loc, broke, wall):
         "frames_detected": int(det.sum()),
         "mean_count": float(result.table["count"][det].mean()) if det.any() else 0.0,
         "processing_fps": result.processing_fps,
+        **first.summary(result.n_frames),
         "wall_s": wall,
         "feature_s": result.elapsed_s,
         "arch": kernels.current_arch(),
@@ -329,16 +395,19 @@ def _locate(src, loc, folder, *, chunk, maps, video, video_fps, figures, progres
 
     track, overlay = _writers(folder, src, video, video_fps)
     hints = []
+    first = _FirstResult()
 
     def on_chunk(tab, frames):
+        first.chunk_done(len(frames))
         if not hints:
             hints.append(_range_hint(frames, loc.theta1, src.dtype))
         track.write(tab)
         if overlay is not None:
             overlay.write(tab, frames)
+        first.chunk_written()
 
     paths = {"track": folder.final("track.csv")}
-    t_start = time.perf_counter()
+    t_start = first.t_start
     broke = None
     try:
         result = loc.run(src, chunk=chunk, maps=maps, progress=progress, on_chunk=on_chunk)
@@ -350,7 +419,7 @@ def _locate(src, loc, folder, *, chunk, maps, video, video_fps, figures, progres
         if overlay is not None:
             overlay.close()
     summary = {"input": src.describe(), "parameters": {**loc.parameters(), "chunk": chunk}, "outputs": paths,
-               **_run_summary(result, loc, broke, time.perf_counter() - t_start)}
+               **_run_summary(result, loc, broke, time.perf_counter() - t_start, first)}
     if overlay is not None:
         paths["video"] = folder.final("overlay.mp4")
     if broke is None and result.n_frames and summary["frames_valid"] == 0:

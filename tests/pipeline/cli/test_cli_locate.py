@@ -74,6 +74,10 @@ def test_locate_writes_track_summary_figures_video(fan_npy, tmp_path, capsys):
         assert key in summary
     assert summary["frames"] == 260 and summary["complete"] is True and summary["parameters"]["fps"] == 2000.0
     assert summary["versions"]["taichi"] == "1.7.4"
+    first = summary["first_result"]
+    assert first["frames"] == 64 and first["seconds"] > 0 and summary["frames_per_second"] > 0
+    assert (260 - 64) / summary["frames_per_second"] < summary["wall_s"]  # the frames after the first chunk
+    assert "first result (64 frames) after" in stdout and "frames/s" in stdout
     for name in ("maps.png", "timeseries.png", "trajectory.png"):
         assert (out / name).stat().st_size > 5000
     cap = cv2.VideoCapture(str(out / "overlay.mp4"))
@@ -164,7 +168,8 @@ def test_demo(tmp_path, capsys):
         assert (tmp_path / "demo" / name).exists(), name
     summary = json.loads((tmp_path / "demo" / "summary.json").read_text())
     assert summary["frames_detected"] > 50 and summary["demo"]["frames_with_box_over_a_distractor"] == 0
-    assert "wrote" in out
+    assert summary["first_result"]["frames"] == 256 and summary["frames_per_second"] > 0
+    assert "wrote" in out and "first result (256 frames) after" in out
 
 
 @pytest.mark.parametrize("argv, words", [
