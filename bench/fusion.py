@@ -3,18 +3,20 @@
 Per video frame the tracker (i) resamples the acoustic map (36 x 48 at 12 fps) onto the video's grid
 and frame time, (ii) correlates the visible RGB frame with the template (three channel surfaces,
 averaged) and the acoustic map with its template, over the whole frame, (iii) takes the peaks,
-gates them, and fuses.
+gates them, and fuses (paper rule; the adaptive rule takes a few candidates per surface, weighs them
+by its confidence terms and updates a motion model).
 
 Records (``kernel``):
 
-* ``FusionTracker`` — the whole per-frame pipeline: alignment + both modalities + gate + fusion,
-  frames matched in batches of ``CHUNK`` (the default path of ``vibrotrack track``); impl
+* ``FusionTracker`` — the whole per-frame pipeline under the paper's rule (``fusion="paper"``):
+  alignment + both modalities + gate + fusion, frames matched in batches of ``CHUNK``; impl
   ``taichi`` uses ``vibrotrack.kernels.TemplateMatcher`` (the record's ``source`` says whether that
   is the Taichi kernel or the OpenCV twin standing in under its name), impl ``opencv`` the twin
   ``vibrotrack.kernels.reference.TemplateMatcher``, timed beside it on the same frames;
 * ``FusionTracker-per-frame`` — the same, one frame per call (``step``), as with template updates;
-* ``FusionTracker-adaptive`` — ``fusion="adaptive"`` (confidence terms, motion prior, anchored
-  template updates, scale steps), one frame per call, beside the paper rule's figures above;
+* ``FusionTracker-adaptive`` — ``fusion="adaptive"``, the default of ``vibrotrack track``
+  (confidence terms, motion prior, anchored template updates, scale steps), one frame per call
+  (its search follows the track), beside the paper rule's figures above;
 * ``FusionTracker-scale-0.5``, ``-0.25`` — the option ``scale=``: every modality matched on frames
   resized by that factor (positions in steps of 2 or 4 px), batches as above;
 * ``FusionTracker-acoustic-scale-0.25`` — visible at full size, the acoustic map (36 x 48 upsampled)
@@ -107,6 +109,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
             impls.append(("opencv", reference.TemplateMatcher))
         for impl, matcher in impls:
             def fresh(**opts):
+                opts = {"fusion": "paper", **opts}
                 fz = FusionTracker({"visible": vis[0], "acoustic": ac_full[0]}, box, matcher=matcher, **opts)
                 fz.start({"visible": vis[0], "acoustic": ac_full[0]})
                 return fz
@@ -132,7 +135,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
             results.append(record(SUITE, "FusionTracker-per-frame", impl, label, timing, T, "frames/s", params,
                                   pixels=H * W, source=matcher))
 
-            fz_ad = fresh(fusion="adaptive", adaptive={"fps": FPS_VIDEO})
+            fz_ad = fresh(fusion="adaptive", fps=FPS_VIDEO)
 
             def adaptive():
                 for t in range(1, T + 1):

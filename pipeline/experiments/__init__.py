@@ -7,7 +7,8 @@ speed, moving fan over blade wallpaper, moving wallpaper) and the multicopter fl
 32 x 24 box. The fusion paper ("Visual Object Tracking by Fusion of Audio Imaging in Template
 Matching Framework"): the three synthetic audio-visual sequences tracked by the fusion (PAVF), VTM,
 VPF, MIL and CamShift, in the layout of its Tables 3 and 4; and, marked as ours, N-modality fusion
-with the vibration map and other fusion rules. ``docs/method.md`` restates both methods and
+with the vibration map, other fusion rules, and the adaptive rule against every single-modality
+tracker on the analogues and on stress sequences. ``docs/method.md`` restates both methods and
 ``docs/experiments.md`` describes the experiments.
 
 Every number in the report is measured; only the papers' numbers (:data:`PAPER`) are typed in.
@@ -17,6 +18,7 @@ Every number in the report is measured; only the papers' numbers (:data:`PAPER`)
 ``vibration``      the fan experiments (§3): feature runs and measures on the target
 ``multicopter``    the multicopter flights (§4): the feature against appearance trackers
 ``fusion``         the audio-visual fusion experiment (Tables 3-4)
+``fusion_goals``   beyond the paper: adaptive fusion against every single-modality tracker
 ``figures``        the experiments' own figures
 ``report``         tables, CSV, ``experiments.json`` and ``REPORT.md``
 =================  ==========================================================================
@@ -38,6 +40,7 @@ from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.experiments.config import PAPER, Config, make_config
 from vibrotrack.pipeline.experiments.figures import shrink_pngs
 from vibrotrack.pipeline.experiments.fusion import exp_av
+from vibrotrack.pipeline.experiments.fusion_goals import exp_fusion_goals
 from vibrotrack.pipeline.experiments.multicopter import (appearance_trackers, exp_multicopter_people,
                                                          exp_multicopter_trees)
 from vibrotrack.pipeline.experiments.report import clean_json, log, merge_previous, to_json, write_report
@@ -58,6 +61,7 @@ EXPERIMENTS = {
     "multicopter-trees": exp_multicopter_trees,
     "multicopter-people": exp_multicopter_people,
     "av": exp_av,
+    "fusion-goals": exp_fusion_goals,
 }
 
 

@@ -93,6 +93,19 @@ class Config:
         Settings or frames shown in the map panels of a figure.
     fusion_variants : bool
         Also evaluate the alternative fusion rules on the recorded per-modality estimates.
+    goal_seeds : tuple of int
+        Seeds of the sequences of the fusion-goals experiment (adaptive fusion against its inputs).
+    goal_analogues : tuple of str
+        Audio-visual analogues it tracks (short 320 x 240 form).
+    goal_conditions : tuple of str
+        Stress conditions it tracks (:data:`vibrotrack.pipeline.synth.stress.CONDITIONS`).
+    goal_stress_size : (int, int)
+        Video size ``(W, H)`` of its stress sequences.
+    goal_stress_duration : float
+        Seconds of each stress sequence.
+    goal_stress_maps : {"beamformed", "psf"}
+        Acoustic maps of the stress sequences: beamformed from simulated array signals, or Gaussian
+        lobes (fast, for tests).
     chunk : int
         Frames per chunk through the feature.
     seed : int
@@ -119,6 +132,12 @@ class Config:
     av_sequences: tuple = ("av-drone", "av-speaker", "av-motorbike")
     n_panels: int = 5
     fusion_variants: bool = True
+    goal_seeds: tuple = (0, 1, 2)
+    goal_analogues: tuple = ("av-drone", "av-speaker", "av-motorbike")
+    goal_conditions: tuple = ("pauses", "second-source", "crossing", "occlusion", "approach", "calibration")
+    goal_stress_size: tuple = (320, 240)
+    goal_stress_duration: float = 2.0
+    goal_stress_maps: str = "beamformed"
     chunk: int = 256
     seed: int = 0
 
@@ -163,5 +182,7 @@ def make_config(preset="full"):
         return Config(name="tiny", fan_size=48, fan_duration=0.115, moving_duration=0.14, mc_size=96, mc_duration=0.2,
                       apertures=(2.0, 8.0), blurs=(0.0, 2.0), focals=(60, 160), angles=(0, 60), rps=(30, 37),
                       n_maps=2, series_step_s=0.01, tracker_fps=50.0, av_quick=True, av_frames=8,
-                      av_duration=0.7, n_panels=2, fusion_variants=True, chunk=64)
+                      av_duration=0.7, n_panels=2, fusion_variants=True, chunk=64, goal_seeds=(0,),
+                      goal_analogues=(), goal_conditions=("pauses", "crossing"), goal_stress_size=(160, 120),
+                      goal_stress_duration=0.75, goal_stress_maps="psf")
     raise InputError(f"unknown configuration {preset!r}; choose full, quick or tiny")

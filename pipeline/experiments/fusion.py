@@ -114,7 +114,7 @@ def _map_streams(d, meta, frame_shape, n, fps_v, fps_a):
     return aligned, list(ac.shape[1:])
 
 
-def _trackers(names, box, with_vibration):
+def _trackers(names, box, with_vibration, fps):
     """The trackers of one sequence for :func:`~vibrotrack.pipeline.fusion.run.track_streams`:
     name -> ``(factory, modalities it uses)``."""
     from vibrotrack.pipeline.fusion.baselines import make_tracker
@@ -123,11 +123,17 @@ def _trackers(names, box, with_vibration):
     def factory(nm, uses, opts=None):
         return (lambda first: make_tracker(nm, first, box, **(opts or {})), uses)
 
-    trackers = {nm: factory(nm, ["visible", "acoustic"] if nm == "fusion" else ["visible"]) for nm in names}
-    trackers["fusion+feedback (ours)"] = factory("fusion", ["visible", "acoustic"], {"feedback": True})
-    trackers["acoustic-tm"] = (lambda first: FusionTracker({"acoustic": first["acoustic"]}, box), ["acoustic"])
+    paper = {"fusion": "paper"}
+    trackers = {nm: factory(nm, ["visible", "acoustic"], paper) if nm == "fusion" else factory(nm, ["visible"])
+                for nm in names}
+    trackers["fusion+feedback (ours)"] = factory("fusion", ["visible", "acoustic"], {**paper, "feedback": True})
+    trackers["adaptive fusion (ours)"] = factory("fusion", ["visible", "acoustic"], {"fusion": "adaptive", "fps": fps})
+    trackers["acoustic-tm"] = (lambda first: FusionTracker({"acoustic": first["acoustic"]}, box, fusion="paper"),
+                               ["acoustic"])
     if with_vibration:
-        trackers["fusion+vibration (ours)"] = factory("fusion", ["visible", "acoustic", "vibration"])
+        trackers["fusion+vibration (ours)"] = factory("fusion", ["visible", "acoustic", "vibration"], paper)
+        trackers["adaptive fusion+vibration (ours)"] = factory("fusion", ["visible", "acoustic", "vibration"],
+                                                               {"fusion": "adaptive", "fps": fps})
     return trackers
 
 
@@ -154,8 +160,10 @@ def _record_weights(fusion, steps, kind):
         fusion["weights_at_paper_frame"] = [pw[0], *wts[pw[0]].tolist()]
 
 
-def _sequence_files(out, kind, res, n):
-    """The per-frame error, F and weight figures and ``av_<name>_frames.csv``; returns the figures."""
+def _sequence_files(out, kind, res, n, adaptive_steps=None):
+    """The per-frame error, F and weight figures (the paper rule's, and the adaptive rule's with its
+    confidence terms) and ``av_<name>_frames.csv``; returns the figures."""
+    from vibrotrack.pipeline.fusion.adaptive import weight_terms
     from vibrotrack.pipeline.fusion.figures import plot_error_per_frame, plot_fmv_per_frame, plot_weights
 
     base = kind.replace("av-", "")
@@ -168,7 +176,13 @@ def _sequence_files(out, kind, res, n):
             **{f"weight_{wn}": float(wts[i, j]) for j, wn in enumerate(wnames)}}
            for i in range(n)]
     write_csv(out / f"av_{base}_frames.csv", per)
-    return [f"av_{base}_rspev.png", f"av_{base}_fmv.png", f"av_{base}_weights.png"]
+    figs = [f"av_{base}_rspev.png", f"av_{base}_fmv.png", f"av_{base}_weights.png"]
+    if adaptive_steps:
+        plot_weights(np.array([s.weights for s in adaptive_steps]), [m.name for m in adaptive_steps[0].modalities],
+                     out / f"av_{base}_adaptive_weights.png", terms=weight_terms(adaptive_steps),
+                     modes=[s.explanation["mode"] for s in adaptive_steps])
+        figs.append(f"av_{base}_adaptive_weights.png")
+    return figs
 
 
 def _av_one(cfg, kind, work, out, names):
@@ -199,7 +213,7 @@ def _av_one(cfg, kind, work, out, names):
     H, W = src.frame_shape[:2]
     aligned, acoustic_shape = _map_streams(d, meta, (H, W), n, fps_v, fps_a)
     box = [float(v) for v in gt[0]]
-    trackers = _trackers(names, box, "vibration" in aligned)
+    trackers = _trackers(names, box, "vibration" in aligned, fps_v or 25.0)
     log(f"av: tracking {kind} ({n} frames, {W}x{H}) with {', '.join(trackers)}")
     try:
         steps, _ = track_streams(src, aligned, box, trackers, n, chunk=32)
@@ -209,7 +223,7 @@ def _av_one(cfg, kind, work, out, names):
     res = _measure(steps, g)
     _record_weights(res["fusion"], steps["fusion"], kind)
     variants = fusion_variants(steps["fusion"], g) if cfg.fusion_variants else None
-    figs = _sequence_files(out, kind, res, n)
+    figs = _sequence_files(out, kind, res, n, steps.get("adaptive fusion (ours)"))
     extra = {"frames": n, "size": [W, H], "fps_visible": fps_v, "fps_acoustic": fps_a,
              "acoustic_shape": acoustic_shape, "vibration_stream": "vibration" in aligned}
     return res, variants, extra, figs
@@ -322,7 +336,9 @@ def _beyond_paper(results, variants, extra, cols, seqs, order, means):
                           f"{fmt(np.mean([x['rspev'] for x in r_]))} / {fmt(np.mean([x['fmv'] for x in r_]))}"])
     md = ["**Beyond the paper (ours)** — RSPEV / F per sequence. `acoustic-tm`: template matching on the "
           "acoustic maps alone; `fusion+feedback`: the fused estimate fed back as every modality's previous "
-          "position (the gate then follows the fused track); fusion rules recomputed from the same per-modality "
+          "position (the gate then follows the fused track); `adaptive fusion`: the default rule of "
+          "`vibrotrack track` (confidence-aware weights, a motion prior, loss recovery, anchored template "
+          "updates, scale; docs/method.md §2.7); fusion rules recomputed from the same per-modality "
           "estimates as `PAVF`: gate-aware (a modality whose peak the gate rejected in this frame gets weight 0), "
           "winner-take-all (the modality with the largest sigma S), squared weights. "
           + ("`fusion+vibration`: N-modality fusion with the sequence's vibration map stream."

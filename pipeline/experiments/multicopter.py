@@ -164,7 +164,7 @@ def _template_boxes(name, fl, box0):
     boxes = {}
     for tn, mods in (("vtm", {"visible": vis}), ("vibration-tm", {"vibration": vib}),
                      ("fusion visible+vibration", {"visible": vis, "vibration": vib})):
-        ft = FusionTracker({k: v[0] for k, v in mods.items()}, box0)
+        ft = FusionTracker({k: v[0] for k, v in mods.items()}, box0, fusion="paper")
         st = [ft.start({k: v[0] for k, v in mods.items()})] + ft.step_batch({k: v[1:] for k, v in mods.items()})
         boxes[tn] = np.array([s.box for s in st])
     return boxes

@@ -27,6 +27,7 @@ HEADINGS = {
     "multicopter-trees": "§4.1 Multicopter over trees and a building",
     "multicopter-people": "§4.2 Multicopter in front of walking people",
     "av": "The fusion paper: audio-visual fusion tracking (Tables 3-4, Figures 3 and 5)",
+    "fusion-goals": "Beyond the fusion paper: adaptive fusion against its best input",
 }
 
 
@@ -234,6 +235,8 @@ def _summary_line(name, r):
         m = {nm: (np.mean([r["results"][k][nm]["rspev"] for k in seqs]), np.mean([r["results"][k][nm]["fmv"] for k in seqs]))
              for nm in ("fusion", "vtm", "vpf") if nm in r["results"][seqs[0]]}
         return "mean RSPEV / F: " + ", ".join(f"{k} {v[0]:.1f} / {v[1]:.2f}" for k, v in m.items())
+    if name == "fusion-goals":
+        return f"adaptive fusion at least as good as its best input on {r['met']} of {r['sequences']} sequences"
     return ""
 
 
@@ -242,7 +245,7 @@ def _summary(results):
     rows = []
     for name, r in results.items():
         paper = PAPER.get(name, {}).get("text", "Tables 3-4: fusion best on both measures (RSPEV 22.17, F 0.75 mean)"
-                                        if name == "av" else "")
+                                        if name == "av" else "not in the paper" if name == "fusion-goals" else "")
         if r.get("error"):
             ours = f"FAILED: {r['error']}"
         elif r.get("skipped"):

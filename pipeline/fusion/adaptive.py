@@ -35,10 +35,16 @@ while it agrees, is subtracted: a source below a face's centre, or a miscalibrat
 the one with the highest ``z * motion`` inside the gate is its measurement, with confidence
 ``c_i`` = the product of the five terms. The weights are those of an inverse-variance mean scaled by
 confidence, ``w_i = (c_i / v_i) / sum_j (c_j / v_j)``, where ``v_i`` is the modality's measurement
-scatter (pixels^2) learnt from its distance to the fused estimate while it agreed (a coarse or
-miscalibrated acoustic map counts less than a sharp video peak at the same confidence); equal
-weights, and no measurement, where every ``c_i`` is 0. Modalities whose measurements lie farther apart than half the
-box diagonal are not averaged: the most confident one decides and the others count as disagreeing.
+scatter (pixels^2 per axis) learnt from its innovations while it agreed with the track: the squared
+distance to the motion prediction, less the prediction's own variance, halved (two axes). The
+prediction does not contain the measurement, so a modality cannot vouch for itself; a coarse
+acoustic map counts less than a sharp video peak at the same confidence, and the other way round
+where the video is the one that wanders. The first samples are averaged equally (the first frame's
+peak width gives one), later ones over :attr:`~AdaptiveParameters.reference_memory_s`. Equal weights,
+and no measurement, where every ``c_i`` is 0. Two measurements of one target differ by a Gaussian of
+variance ``v_a + v_b`` per axis; where a pair lies outside the gate of that (the same chi-square
+radius as the innovation gate) they are not averaged: the most confident one decides and the others
+count as disagreeing.
 The fused measurement updates a constant-velocity Kalman filter (:mod:`.motion`) with the variance
 of an information-weighted mean, ``1 / sum_i (c_i / v_i)``; the filter's posterior is the estimate
 (a confident measurement moves it almost all the way, a doubtful one little). With no measurement the
@@ -254,8 +260,10 @@ class _Modality:
         self.anchor = tracker.template.astype(np.float32)
         self.running = self.anchor.copy()
         self.reliability = 1.0
-        # measurement scatter (pixels^2): a prior from the first frame's peak width, learnt while agreeing
+        # measurement scatter per axis (pixels^2): a prior from the first frame's peak width, then
+        # learnt from the innovations while the modality agrees with the track
         self.variance = max((0.1 * diag) ** 2, params.min_measurement_std ** 2)
+        self.variance_samples = 1  # the prior counts as one sample
         self.z_ref = None
         self.snr_ref = None
         self.bias = np.zeros(2)  # level maps: where the map's peak lies relative to the box (pixels)
@@ -308,22 +316,24 @@ class AdaptiveFusion:
         """``(work, surface, first peak (x, y, value), mean, std, grid scale, half window (rx, ry))``.
 
         Appearance modalities: the NCC surface of the template. Level maps: the mean level in the
-        box at every top-left position (input grid): an acoustic lobe's identity is where its power
-        is, not its shape, which any lobe matches.
+        box at every top-left position (on the tracker's matching grid): an acoustic lobe's identity
+        is where its power is, not its shape, which any lobe matches.
         """
         tr = m.tracker
         if m.level:
             import cv2
 
-            a = np.ascontiguousarray(frame if frame.ndim == 2 else frame.mean(axis=2), dtype=np.float32)
+            # on the tracker's matching grid (resized by its scale), with its box size there
+            a = tr._check(frame)
+            a = np.ascontiguousarray(a if a.ndim == 2 else a.mean(axis=2), dtype=np.float32)
             H, W = a.shape
-            surface = cv2.boxFilter(a, -1, (self.w0, self.h0), anchor=(0, 0), normalize=True,
-                                    borderType=cv2.BORDER_REPLICATE)[:H - self.h0 + 1, :W - self.w0 + 1]
+            surface = cv2.boxFilter(a, -1, (tr.w, tr.h), anchor=(0, 0), normalize=True,
+                                    borderType=cv2.BORDER_REPLICATE)[:H - tr.h + 1, :W - tr.w + 1]
             i = int(np.argmax(surface))
             y, x = divmod(i, surface.shape[1])
             first = (x, y, float(surface[y, x]))
-            rx, ry = max(int(math.ceil(self.w0 / 2)), 1), max(int(math.ceil(self.h0 / 2)), 1)
-            return a, surface, first, float(surface.mean()), float(surface.std()), 1.0, (rx, ry)
+            rx, ry = max(int(math.ceil(tr.w / 2)), 1), max(int(math.ceil(tr.h / 2)), 1)
+            return a, surface, first, float(surface.mean()), float(surface.std()), tr.scale, (rx, ry)
         work, surface, st = tr.match(frame)
         rx, ry = max(int(math.ceil(tr.w / 2)), 1), max(int(math.ceil(tr.h / 2)), 1)
         return work, surface, (st.x, st.y, st.max), float(st.mean), float(st.std), tr.scale, (rx, ry)
@@ -441,10 +451,10 @@ class AdaptiveFusion:
                 # the lobe's peak nearest the box: where this map puts the target (its offset from the
                 # box is the map's bias, e.g. a mouth below a face's centre, or a calibration error)
                 peaks = surface_peaks(surface, self.params.candidates, rx, ry, first=first)
-                near = [q for q in peaks if math.hypot(q[0] - bx, q[1] - by) <= 0.5 * self.diag]
+                near = [q for q in peaks if math.hypot(q[0] - bx, q[1] - by) / s <= 0.5 * self.diag]
                 if near:
                     q = max(near, key=lambda q: q[2])
-                    m.bias = np.array(_subpixel(surface, q[0], q[1])) - (bx, by)
+                    m.bias = (np.array(_subpixel(surface, q[0], q[1])) - (bx, by)) / s  # input pixels
                     bx, by = q[0], q[1]
                 snr = self._level_contrast(work, surface[by, bx])
             v = float(surface[by, bx])
@@ -470,7 +480,8 @@ class AdaptiveFusion:
         """Track one frame; returns ``(per-modality (info, terms), weights (N,), explanation)``."""
         p = self.params
         pred = self.motion.predict()
-        pstd = float(math.sqrt(max(np.trace(self.motion.position_cov) / 2, 0.0)))
+        pred_trace = float(np.trace(self.motion.position_cov))
+        pstd = float(math.sqrt(max(pred_trace / 2, 0.0)))
         lost = pstd > self.diag or self.unmeasured >= p.reacquire_after_s * p.fps
         res = [self._measure(m, f, lost) for m, f in zip(self.mods, frames)]
         conf = np.array([float(np.prod([t[k] for k in TERMS])) for _, t, _ in res])
@@ -482,8 +493,11 @@ class AdaptiveFusion:
         pos = np.array([[i["x"], i["y"]] for i, _, _ in res])
         live = np.flatnonzero(conf > 0)
         if len(live) > 1:
-            spread = max(math.hypot(*(pos[a] - pos[b])) for a in live for b in live)
-            if spread > 0.5 * self.diag:
+            # two measurements of one target differ by a 2-D Gaussian of variance v_a + v_b per axis:
+            # outside the gate they cannot both be the target
+            var = [self.mods[i].variance for i in range(len(self.mods))]
+            worst = max(float(np.sum((pos[a] - pos[b]) ** 2)) / (var[a] + var[b]) for a in live for b in live)
+            if worst > self.gate2:
                 keep = live[np.argmax(conf[live])]
                 conf = np.where(np.arange(len(conf)) == keep, conf, 0.0)
                 mode = "winner"
@@ -515,7 +529,15 @@ class AdaptiveFusion:
             agree = err < 0.5 * self.diag
             m.reliability += self.rel_rate * (float(agree) - m.reliability)
             if agree and c > 0:
-                m.variance += self.ref_rate * (max(err ** 2, p.min_measurement_std ** 2) - m.variance)
+                if not lost:
+                    # innovation z - prediction has variance 2 v (two axes) + trace of the prediction's
+                    # covariance; the prediction does not contain z, so this does not learn from itself.
+                    # A running mean over the first samples, then over reference_memory_s.
+                    innovation2 = float(np.sum((np.array([info["x"], info["y"]]) - pred) ** 2))
+                    sample = max((innovation2 - pred_trace) / 2.0, p.min_measurement_std ** 2)
+                    m.variance_samples += 1
+                    rate = max(self.ref_rate, 1.0 / m.variance_samples)
+                    m.variance += rate * (sample - m.variance)
                 m.z_ref += self.ref_rate * (info["z"] - m.z_ref)
                 if m.level:
                     m.bias += self.ref_rate * (np.array([info["x"], info["y"]]) - est)

@@ -3,7 +3,8 @@
 * :func:`plot_error_per_frame` — RSPEV (top-left corner error) per frame, one line per tracker
   (the paper's Fig. 3 and 5a);
 * :func:`plot_fmv_per_frame` — F-measure per frame (Fig. 5b);
-* :func:`plot_weights` — the fusion weights of every modality over time;
+* :func:`plot_weights` — the fusion weights of every modality over time (with the adaptive rule, each
+  modality's confidence terms below them: why the weights moved);
 * :func:`plot_success` / :func:`plot_precision` — OTB success (IoU) and precision (centre error)
   curves, with the AUC and the precision at 20 px in the legend;
 * :class:`OverlayWriter` — the video with the boxes drawn (and an acoustic map blended in).
@@ -27,6 +28,7 @@ __all__ = [
     "plot_precision",
     "OverlayWriter",
     "BOX_COLOURS",
+    "MODE_COLOURS",
 ]
 
 #: Colours (RGB) of the boxes in the overlay: the paper draws the visible estimate blue, the
@@ -91,18 +93,60 @@ def plot_fmv_per_frame(fmv, path):
     return _save(fig, path)
 
 
-def plot_weights(weights, names, path):
-    """Fusion weights over time: ``weights`` ``(N, M)`` for ``M`` modalities named ``names``."""
+#: Colours of the frames where the adaptive rule did not average its modalities (weights figure).
+MODE_COLOURS = {"winner": "tab:orange", "coast": "tab:gray", "reacquired": "tab:green"}
+
+
+def plot_weights(weights, names, path, terms=None, modes=None):
+    """Fusion weights over time, and with the adaptive rule why they moved.
+
+    Parameters
+    ----------
+    weights : array_like ``(T, M)``
+        Weights of ``M`` modalities named ``names`` per frame.
+    names : list of str
+    path : str or path
+    terms : mapping name -> ``(T, K)``, optional
+        Adaptive rule: each modality's confidence terms per frame
+        (:func:`~vibrotrack.pipeline.fusion.adaptive.weight_terms`, columns in the order of
+        :data:`~vibrotrack.pipeline.fusion.adaptive.TERMS`); one panel per modality shows them and
+        their product, the confidence.
+    modes : sequence of str ``(T,)``, optional
+        Adaptive rule: how each frame's estimate came about; frames decided by one modality
+        (``winner``), coasting on the motion model (``coast``) or re-acquired are shaded.
+    """
+    from vibrotrack.pipeline.fusion.adaptive import TERMS
+
     plt = _plt()
     w = np.asarray(weights, dtype=np.float64)
-    fig, ax = plt.subplots(figsize=(8, 3.2))
-    ax.stackplot(np.arange(w.shape[0]), w.T, labels=list(names), alpha=0.85)
+    T = w.shape[0]
+    panels = 1 + (len(terms) if terms else 0)
+    fig, axes = plt.subplots(panels, 1, figsize=(8, 3.2 + 1.9 * (panels - 1)), sharex=True, squeeze=False)
+    ax = axes[0, 0]
+    ax.stackplot(np.arange(T), w.T, labels=list(names), alpha=0.85)
+    if modes is not None:
+        shown = set()
+        for t, mode in enumerate(modes):
+            if mode in MODE_COLOURS:
+                ax.axvspan(t - 0.5, t + 0.5, color=MODE_COLOURS[mode], alpha=0.35, lw=0,
+                           label=None if mode in shown else mode)
+                shown.add(mode)
     ax.set_ylim(0, 1)
-    ax.set_xlim(0, max(w.shape[0] - 1, 1))
-    ax.set_xlabel("frame")
+    ax.set_xlim(0, max(T - 1, 1))
     ax.set_ylabel("weight")
-    ax.set_title("Fusion weights (stacked; w ∝ σ·S)")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title("Fusion weights (stacked; " + ("w ∝ confidence / measurement scatter)" if terms else "w ∝ σ·S)"))
+    ax.legend(loc="upper right", fontsize=8, ncol=2)
+    for i, (nm, tv) in enumerate((terms or {}).items(), start=1):
+        a = axes[i, 0]
+        tv = np.asarray(tv, dtype=np.float64)
+        for k, term in enumerate(TERMS):
+            a.plot(np.arange(T), tv[:, k], lw=1.0, label=term)
+        a.plot(np.arange(T), np.prod(tv, axis=1), "k", lw=1.8, label="confidence (product)")
+        a.set_ylim(-0.03, 1.03)
+        a.set_ylabel(f"{nm}\nterms")
+        a.grid(alpha=0.3)
+        a.legend(loc="lower left", fontsize=7, ncol=3)
+    axes[-1, 0].set_xlabel("frame")
     return _save(fig, path)
 
 

@@ -12,8 +12,15 @@ Writes into ``out``:
   h, score`` (the tracker's box: for ``fusion`` the fused box, and the weighted score) and, for the
   fusion tracker, per modality ``M``: ``M_x, M_y, M_w, M_h`` (its kept box), ``M_score`` (score at
   that box), ``M_peak_x, M_peak_y, M_peak_score`` (the raw peak), ``M_std`` (spread of its whole
-  surface), ``M_gated`` (1 where the chaotic-movement gate fired) and ``M_weight`` (its fusion
-  weight);
+  surface), ``M_gated`` (paper rule: 1 where the chaotic-movement gate fired; adaptive rule: 1 where
+  no candidate of M passed the innovation gate) and ``M_weight`` (its fusion weight). The adaptive
+  rule adds why: ``mode`` (``initial``, ``fused``, ``winner``, ``coast``, ``reacquired``),
+  ``prediction_x, prediction_y`` (the motion model's predicted top-left corner), ``position_std``
+  (its uncertainty, px) and ``box_scale``, and per modality the confidence terms ``M_level,
+  M_sharpness, M_ambiguity, M_motion, M_reliability`` (each in [0, 1]), their product
+  ``M_confidence``, the peak height ``M_z`` (in surface standard deviations), the level contrast
+  ``M_snr_db`` (level maps; empty for the video) and ``M_innovation`` (squared Mahalanobis distance
+  to the prediction) — docs/method.md §2.7;
 * ``metrics.json`` with ground truth: RSPEV, PV, RV, FMV, IoU means, OTB success AUC and precision at
   20 px, for the tracker, each fused modality tracked alone, and every ``compare`` tracker;
 * ``boxes_NAME.txt`` for every ``compare`` tracker;
@@ -35,6 +42,7 @@ import csv
 import json
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -45,7 +53,8 @@ from vibrotrack.pipeline.io.cfa import BAYER_PATTERNS
 from vibrotrack.pipeline.parameters import (Parameter, band_choice, box, flag, integer, names, number, text,
                                             texts)
 
-__all__ = ["TRACK_PARAMETERS", "TRACK_OUTPUTS", "TrackResult", "track_to_folder", "write_frames_csv"]
+__all__ = ["TRACK_PARAMETERS", "TRACK_OUTPUTS", "ADAPTIVE_MODALITY_COLUMNS", "TrackResult", "track_to_folder",
+           "write_frames_csv"]
 
 #: Every file :func:`track_to_folder` can write into its output folder (patterns).
 TRACK_OUTPUTS = ("boxes.txt", "frames.csv", "metrics.json", "boxes_*.txt", "overlay.mp4", "weights.png",
@@ -69,6 +78,9 @@ TRACK_PARAMETERS = {p.name: p for p in [
     Parameter("compare", names, (), "comma-separated trackers to run on the same frames as well"),
     Parameter("modalities", names, None,
               "comma-separated modalities the fusion uses (default: all given: visible,acoustic,vibration)"),
+    Parameter("fusion", text, "adaptive", "fusion rule: adaptive (default: confidence-aware weights, motion prior, "
+                                          "loss recovery, template care, scale) or paper (the fusion paper's rule, "
+                                          "bit for bit)", choices=("adaptive", "paper")),
     Parameter("video", flag, False, "write overlay.mp4 with the boxes"),
     Parameter("figures", flag, False, "write the figures (PNG)"),
     Parameter("start", integer, 0, "first tracked frame (the template's frame; init and the ground truth's line "
@@ -87,14 +99,15 @@ TRACK_PARAMETERS = {p.name: p for p in [
     Parameter("time_interp", text, "linear", "how maps are resampled onto video frame times (default linear)",
               choices=("linear", "nearest", "previous")),
     Parameter("stretch", flag, False, "accept maps whose aspect ratio differs from the video's"),
-    Parameter("gate", flag, True, "the chaotic-movement gate"),
-    Parameter("template_update", text, "fixed", "template policy (default fixed: the first frame's box, as in the "
-                                                "paper)", choices=("fixed", "always", "score")),
+    Parameter("gate", flag, True, "the chaotic-movement gate (paper rule and vtm)"),
+    Parameter("template_update", text, "fixed", "template policy of the paper rule and vtm (default fixed: the "
+                                                "first frame's box, as in the paper)", choices=("fixed", "always", "score")),
     Parameter("update_threshold", number, 0.8, "score for template_update score"),
     Parameter("update_rate", number, 1.0, "template blend rate in (0, 1]"),
-    Parameter("feedback", flag, False, "feed the fused estimate back to every modality's gate"),
+    Parameter("feedback", flag, False, "paper rule: feed the fused estimate back to every modality's gate"),
     Parameter("search_radius", integer, None,
-              "look for the peak only within this many px of the previous position (default: whole frame)"),
+              "paper rule and vtm: look for the peak only within this many px of the previous "
+              "position (default: whole frame)"),
     Parameter("scale", number, 1.0, "match on frames resized by this factor in (0, 1] (faster; positions in steps "
                                     "of 1/scale px); default 1: full resolution"),
     Parameter("audio_scale", number, None, "match the acoustic modality on maps resized by this factor (default: "
@@ -119,7 +132,7 @@ class TrackResult:
         ``boxes_NAME`` per compared tracker.
     report : dict
         ``tracker``, ``frames``, ``seconds``, ``frames_per_second``, ``modalities``, ``init``,
-        ``start`` and, with ground truth, ``metrics`` (the tracker's) and ``others`` (the
+        ``start``, for the fusion tracker its rule ``fusion`` and, with ground truth, ``metrics`` (the tracker's) and ``others`` (the
         content of ``metrics.json``).
     boxes : dict name -> ndarray (T, 4)
         Boxes of the tracker, each fused modality alone (``"M alone"``) and each compared tracker.
@@ -134,6 +147,18 @@ class TrackResult:
     def frames(self):
         """Frames tracked (from ``start``, the first one included)."""
         return int(self.report["frames"])
+
+
+#: Per-modality columns of an adaptive fusion's ``frames.csv`` beyond the paper rule's: the confidence
+#: terms (:data:`~vibrotrack.pipeline.fusion.adaptive.TERMS`), their product, and the raw numbers
+#: behind them.
+ADAPTIVE_MODALITY_COLUMNS = ("level", "sharpness", "ambiguity", "motion", "reliability", "confidence", "z",
+                             "snr_db", "innovation")
+
+
+def _number(v, spec):
+    """``v`` formatted, or empty where it is None or NaN (a term that does not apply)."""
+    return "" if v is None or (isinstance(v, float) and not np.isfinite(v)) else format(v, spec)
 
 
 def write_frames_csv(path, steps, times, fused, start=0):
@@ -152,19 +177,31 @@ def write_frames_csv(path, steps, times, fused, start=0):
     """
     cols = ["frame", "time", "x", "y", "w", "h", "score"]
     modality_names = [m.name for m in steps[0].modalities] if fused else []
+    adaptive = fused and steps[0].explanation is not None
+    if adaptive:
+        cols += ["mode", "prediction_x", "prediction_y", "position_std", "box_scale"]
     for m in modality_names:
         cols += [f"{m}_{c}" for c in ("x", "y", "w", "h", "score", "peak_x", "peak_y", "peak_score", "std",
                                        "gated", "weight")]
+        if adaptive:
+            cols += [f"{m}_{c}" for c in ADAPTIVE_MODALITY_COLUMNS]
     with open(path, "w", newline="") as f:
         wr = csv.writer(f)
         wr.writerow(cols)
         for i, s in enumerate(steps):
             t = times[i] if i < len(times) and np.isfinite(times[i]) else ""
             row = [start + i, f"{t:.6f}" if t != "" else "", *(f"{v:.3f}" for v in s.box), f"{s.score:.6f}"]
+            if adaptive:
+                e = s.explanation
+                row += [e["mode"], f"{s.prediction[0]:.3f}", f"{s.prediction[1]:.3f}", f"{e['position_std']:.3f}",
+                        f"{e['scale']:.4f}"]
             if fused:
                 for m, w in zip(s.modalities, s.weights):
                     row += [f"{m.x:g}", f"{m.y:g}", m.w, m.h, f"{m.score:.6f}", f"{m.peak_x:g}", f"{m.peak_y:g}",
                             f"{m.peak_score:.6f}", f"{m.std:.6f}", int(m.gated), f"{w:.6f}"]
+                    if adaptive:
+                        row += [_number(m.terms[c], ".4f" if c not in ("snr_db", "innovation", "z") else ".3f")
+                                for c in ADAPTIVE_MODALITY_COLUMNS]
             wr.writerow(row)
 
 
@@ -263,7 +300,24 @@ def _ground_truth(groundtruth, n, start):
     return gt[start:n]
 
 
-def _tracker_factories(chosen, init_box, fuse, matching, audio_scale, has_audio, vpf):
+#: Options of the paper's fusion rule (and of ``vtm``, but ``feedback``) with their defaults; the
+#: adaptive rule has its own gate, search and template care.
+_PAPER_RULE_DEFAULTS = {"gate": True, "template_update": "fixed", "update_threshold": 0.8, "update_rate": 1.0,
+                        "feedback": False, "search_radius": None}
+
+
+def _check_rule_options(fusion, chosen, given):
+    """Under the adaptive rule, a paper-rule option set to other than its default must have a tracker
+    that uses it (``vtm``; ``feedback`` only the paper rule): never silently ignored."""
+    if fusion != "adaptive" or "fusion" not in chosen:
+        return
+    unused = [k for k, d in _PAPER_RULE_DEFAULTS.items() if given[k] != d and (k == "feedback" or "vtm" not in chosen)]
+    if unused:
+        raise InputError(f"{', '.join(unused)}: option{'s' if len(unused) > 1 else ''} of the paper's fusion rule "
+                         "(fusion paper); the adaptive rule has its own gate, search and template care")
+
+
+def _tracker_factories(chosen, init_box, fuse, matching, audio_scale, has_audio, vpf, fusion, fps):
     """name -> (factory(first_frames) -> tracker, the modalities it uses)."""
     from vibrotrack.pipeline.fusion.baselines import make_tracker
 
@@ -272,6 +326,10 @@ def _tracker_factories(chosen, init_box, fuse, matching, audio_scale, has_audio,
         if nm in ("fusion", "vtm"):
             opts = dict(matching)
             if nm == "fusion":
+                if fusion == "adaptive":
+                    opts = {"fusion": "adaptive", "fps": fps, "scale": matching["scale"]}
+                else:
+                    opts["fusion"] = "paper"
                 if audio_scale is not None and has_audio:
                     opts["modality_options"] = {"acoustic": {"scale": audio_scale}}
             else:
@@ -326,8 +384,13 @@ def _write_figures(out, main, fused, metrics):
 
     written = []
     if fused:
+        terms = modes = None
+        if main[0].explanation is not None:
+            from vibrotrack.pipeline.fusion.adaptive import weight_terms
+
+            terms, modes = weight_terms(main), [s.explanation["mode"] for s in main]
         written.append(ft.plot_weights(np.stack([s.weights for s in main]), [m.name for m in main[0].modalities],
-                                       out / "weights.png"))
+                                       out / "weights.png", terms=terms, modes=modes))
     if metrics:
         written.append(ft.plot_error_per_frame({nm: m.rspev for nm, m in metrics.items()}, out / "error_per_frame.png"))
         written.append(ft.plot_fmv_per_frame({nm: m.fmv for nm, m in metrics.items()}, out / "fmv_per_frame.png"))
@@ -359,6 +422,8 @@ def _write_results(folder, paths, chosen, steps, times, start, gt, figures, init
     report = {"tracker": primary, "frames": len(main), "seconds": elapsed,
               "frames_per_second": len(main) / elapsed if elapsed > 0 else None,
               "modalities": fuse if primary == "fusion" else ["visible"], "init": init_box, "start": start}
+    if primary == "fusion":
+        report["fusion"] = "adaptive" if main[0].explanation is not None else "paper"
     metrics = {}
     if gt is not None:
         metrics = {nm: box_metrics(b, gt) for nm, b in boxes.items()}
@@ -376,7 +441,7 @@ def _write_results(folder, paths, chosen, steps, times, start, gt, figures, init
 
 def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f0=None, vibration_hw=None,
                     vibration_map="ratio", groundtruth=None, tracker="fusion", compare=(), modalities=None,
-                    video=False, figures=False, start=0, frames=None, fps=None, bayer=None, audio_fps=None,
+                    fusion="adaptive", video=False, figures=False, start=0, frames=None, fps=None, bayer=None, audio_fps=None,
                     vibration_fps=None, audio_key=None, audio_bands=None, audio_flip=None, time_interp="linear",
                     stretch=False, gate=True,
                     template_update="fixed", update_threshold=0.8, update_rate=1.0, feedback=False,
@@ -406,6 +471,9 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
         Trackers run on the same frames as well.
     modalities : list of str or str, optional
         What the fusion uses (default every stream given, and visible).
+    fusion : {"adaptive", "paper"}
+        The fusion rule (:class:`~vibrotrack.pipeline.fusion.trackers.FusionTracker`): ``adaptive``
+        (default; its time constants follow the video's frame rate) or the paper's.
     video, figures : bool
         Write ``overlay.mp4`` / the figures.
     start, frames : int
@@ -417,9 +485,12 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
     time_interp, stretch
         How map streams are resampled onto the video's frames
         (:class:`~vibrotrack.pipeline.fusion.alignment.AlignedStream`).
-    gate, template_update, update_threshold, update_rate, feedback, search_radius, scale
-        Template-matching options of ``fusion`` and ``vtm``
-        (:class:`~vibrotrack.pipeline.fusion.trackers.FusionTracker`).
+    gate, template_update, update_threshold, update_rate, feedback, search_radius
+        Template-matching options of the paper's fusion rule and of ``vtm`` (``feedback``: the paper
+        rule only); under ``fusion="adaptive"`` one set to other than its default is an error unless
+        ``vtm`` runs too.
+    scale
+        Matching on resized frames, for ``fusion`` and ``vtm``.
     audio_scale : float, optional
         ``scale`` of the acoustic modality (default ``scale``).
     particles, seed : int
@@ -446,6 +517,11 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
     init_box = box(init)
     chosen = _tracker_names(tracker, compare)
     _check_counts(frames, start, chunk)
+    if fusion not in ("adaptive", "paper"):
+        raise InputError(f"fusion must be adaptive or paper; got {fusion!r}")
+    _check_rule_options(fusion, chosen, dict(gate=gate, template_update=template_update,
+                                             update_threshold=update_threshold, update_rate=update_rate,
+                                             feedback=feedback, search_radius=search_radius))
     if any(nm in ("fusion", "vtm") for nm in chosen):
         kernels.init(arch)
     out = Path(out)
@@ -470,8 +546,13 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
         gt = _ground_truth(groundtruth, n, start)
         matching = dict(gate=gate, update=template_update, update_threshold=update_threshold,
                         update_rate=update_rate, search_radius=search_radius, scale=scale, feedback=feedback)
+        rule_fps = src.fps
+        if fusion == "adaptive" and primary == "fusion" and not (rule_fps and rule_fps > 0):
+            rule_fps = 25.0
+            warnings.warn(f"{visible}: frame rate unknown; the adaptive fusion assumes 25 frames/s for its "
+                          "time constants (give fps)", UserWarning, stacklevel=2)
         trackers = _tracker_factories(chosen, init_box, fuse, matching, audio_scale, bool(audio),
-                                      dict(n_particles=particles, seed=seed))
+                                      dict(n_particles=particles, seed=seed), fusion, rule_fps)
 
         if video and not (src.fps and src.fps > 0):
             raise InputError(f"{visible}: the overlay video needs the visible frame rate: give fps")

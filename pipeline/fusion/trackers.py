@@ -14,8 +14,8 @@ uses two, visible and acoustic) and fuses their corners with :func:`fusion_weigh
 ``w_i ∝ sigma_i * max(S_i, 0)`` — for two modalities exactly the paper's equations (6)-(8) — and
 ``P_F = sum_i w_i P_i``. The fused box has the size of the initial box.
 
-Defaults follow the paper: the template is the initial box cut from the first frame and is kept
-fixed; every modality's gate compares with that modality's own previous estimate; the whole frame
+Under the paper's rule the defaults follow the paper: the template is the initial box cut from the
+first frame and is kept fixed; every modality's gate compares with that modality's own previous estimate; the whole frame
 is searched. Options (off by default): a template-update policy (``update=``), feeding the fused
 estimate back as every modality's previous position (``feedback=True``), and a search restricted to
 a square around the previous position (``search_radius=``; the surface is still computed on the
@@ -25,14 +25,15 @@ speed (``scale=``, per modality through ``FusionTracker(modality_options=...)``)
 Frame 0 (the frame the template was cut from) reports the initial box; its per-modality score and
 surface spread are measured at the initial position.
 
-``FusionTracker(fusion="paper")`` (the default) is the rule above; ``fusion="adaptive"`` replaces
-the weights, the gate, the template policy and the fixed box by the rule of :mod:`.adaptive`
-(confidence terms per modality, a motion prior, loss recovery, anchored template updates, scale),
-on the same per-modality template trackers.
+``FusionTracker(fusion="paper")`` is the rule above, bit for bit the paper's. The default,
+``fusion="adaptive"``, replaces the weights, the gate, the template policy and the fixed box by the
+rule of :mod:`.adaptive` (confidence terms per modality, a motion prior, loss recovery, anchored
+template updates, scale), on the same per-modality template trackers.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Mapping
@@ -444,10 +445,13 @@ class FusionTracker:
         ``(H, W)`` (resample acoustic maps onto the video grid first: :mod:`.alignment`).
     box : sequence of 4 numbers
         Initial ``x, y, w, h``.
-    fusion : {"paper", "adaptive"}
-        ``paper``: the paper's weights ``sigma_i S_i``, per-modality gates and a fixed box (default);
-        ``adaptive``: confidence-aware weights, a motion prior, loss recovery, template care and
-        scale (:mod:`.adaptive`).
+    fusion : {"adaptive", "paper"}
+        ``adaptive`` (default): confidence-aware weights, a motion prior, loss recovery, template
+        care and scale (:mod:`.adaptive`); ``paper``: the paper's weights ``sigma_i S_i``,
+        per-modality gates and a fixed box (docs/method.md §2.4).
+    fps : float, optional
+        Adaptive rule: the video's frame rate (frames/s), which turns the rule's time constants into
+        frames; overrides ``adaptive``'s ``fps`` (default 25 where neither gives it).
     feedback : bool
         Paper rule: feed the fused estimate back as every modality's previous position (default False).
     modality_options : mapping name -> dict, optional
@@ -455,7 +459,7 @@ class FusionTracker:
         ``{"acoustic": {"scale": 0.25}}`` (an acoustic map upsampled from 36 x 48 loses nothing when
         matched on a quarter-size grid, and costs ~1/16 of the full-size correlation).
     adaptive : AdaptiveParameters or mapping, optional
-        Adaptive rule: its constants (``fps`` at least should be the video's).
+        Adaptive rule: its constants (:class:`~.adaptive.AdaptiveParameters`).
     levels : sequence of str, optional
         Adaptive rule: the modalities whose values are levels (acoustic power, vibration amplitude),
         judged against their noise floor. Default: every gray modality not named ``visible``.
@@ -464,8 +468,8 @@ class FusionTracker:
         ``update``, ``update_threshold``, ``update_rate``, ``search_radius``.
     """
 
-    def __init__(self, frames: Mapping, box, *, fusion="paper", feedback=False, modality_options=None,
-                 adaptive=None, levels=None, **options):
+    def __init__(self, frames: Mapping, box, *, fusion="adaptive", feedback=False, modality_options=None,
+                 adaptive=None, levels=None, fps=None, **options):
         if fusion not in FUSION_RULES:
             raise ValueError(f"fusion must be one of {', '.join(FUSION_RULES)}; got {fusion!r}")
         self.fusion = fusion
@@ -473,11 +477,11 @@ class FusionTracker:
             bad = sorted(k for k in (*options, *(k for o in (modality_options or {}).values() for k in o))
                          if k in _PAPER_ONLY)
             if bad or feedback:
-                raise ValueError(f"options {bad or ['feedback']} belong to the paper's rule; the adaptive rule "
-                                 "has its own gate, search and template care")
+                raise ValueError(f"options {', '.join(bad or ['feedback'])} belong to the paper's rule "
+                                 "(fusion='paper'); the adaptive rule has its own gate, search and template care")
             options = {**options, "gate": False}
-        elif adaptive is not None or levels is not None:
-            raise ValueError("adaptive= and levels= are options of fusion='adaptive'")
+        elif adaptive is not None or levels is not None or fps is not None:
+            raise ValueError("adaptive=, levels= and fps= are options of fusion='adaptive'")
         if not isinstance(frames, Mapping) or not frames:
             raise ValueError("frames must be a non-empty mapping modality name -> first frame")
         shapes = {name: np.shape(f)[:2] for name, f in frames.items()}
@@ -501,6 +505,8 @@ class FusionTracker:
             from vibrotrack.pipeline.fusion.adaptive import AdaptiveFusion, AdaptiveParameters
 
             params = adaptive if isinstance(adaptive, AdaptiveParameters) else AdaptiveParameters(**(adaptive or {}))
+            if fps is not None:
+                params = dataclasses.replace(params, fps=fps)
             if levels is None:
                 levels = [n for n in self.names if n != "visible" and np.ndim(frames[n]) == 2]
             unknown = sorted(set(levels) - set(self.names))

@@ -534,8 +534,8 @@ class _PrefetchedMatcher:
 def track_parallel(frames, box, *, block=32, client=None, arch=None, **options):
     """Fusion tracking of in-memory streams with the correlation surfaces computed in parallel.
 
-    With a fixed template and a whole-frame search (the paper's defaults) no surface depends on
-    the tracker's state: every modality's surfaces are computed for blocks of frames on the Dask
+    Under the paper's fusion rule with a fixed template and a whole-frame search (its defaults) no
+    surface depends on the tracker's state: every modality's surfaces are computed for blocks of frames on the Dask
     workers (:func:`surfaces_block`), and the sequential part — the chaotic-movement gate and the
     fusion of :class:`~vibrotrack.pipeline.fusion.trackers.FusionTracker` — runs here on the results,
     block after block as they arrive.
@@ -552,8 +552,10 @@ def track_parallel(frames, box, *, block=32, client=None, arch=None, **options):
     client : distributed.Client, optional
         ``None`` computes the surfaces here (same result).
     **options
-        ``FusionTracker`` options; they must keep it batchable (``update="fixed"``,
-        ``search_radius=None``, ``feedback=False``) and at full resolution (no ``scale`` other than 1).
+        ``FusionTracker`` options; ``fusion`` is ``"paper"`` here (the adaptive rule searches around its
+        motion prediction, so its surfaces depend on the track), and the options must keep the tracker
+        batchable (``update="fixed"``, ``search_radius=None``, ``feedback=False``) and at full
+        resolution (no ``scale`` other than 1).
 
     Returns
     -------
@@ -579,10 +581,12 @@ def track_parallel(frames, box, *, block=32, client=None, arch=None, **options):
         return _PrefetchedMatcher(template, image_shape, registry)
 
     names = list(stacks)
+    options = {"fusion": "paper", **options}
     tracker = FusionTracker({n: stacks[n][0] for n in names}, box, matcher=factory, **options)
     if not tracker.batchable:
-        raise ValueError("parallel surfaces need a fixed template, a whole-frame search and no feedback "
-                         "(update='fixed', search_radius=None, feedback=False): otherwise a surface depends on "
+        raise ValueError("parallel surfaces need the paper's fusion rule, a fixed template, a whole-frame search "
+                         "and no feedback (fusion='paper', update='fixed', search_radius=None, feedback=False): "
+                         "otherwise a surface depends on "
                          "the tracker's state and frames must be matched one after another")
     if len(registry) != len(names):  # pragma: no cover - FusionTracker builds one matcher per modality
         raise RuntimeError("unexpected number of matchers")

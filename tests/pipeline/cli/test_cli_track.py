@@ -72,6 +72,42 @@ def test_track_fusion_outputs(seq, tmp_path, capsys):
                  "overlay.mp4", "boxes_vtm.txt"):
         assert (out / name).stat().st_size > 0, name
     assert "tracked 12 frames" in capsys.readouterr().out
+    # the default rule is the adaptive one, and frames.csv says why it weighted as it did
+    assert rep["fusion"] == "adaptive"
+    from vibrotrack.pipeline.fusion.adaptive import TERMS
+
+    assert {r["mode"] for r in rows} <= {"initial", "fused", "winner", "coast", "reacquired"}
+    assert rows[0]["mode"] == "initial" and float(rows[0]["box_scale"]) == 1.0
+    for r in rows[1:]:
+        for mod in ("visible", "acoustic"):
+            terms = [float(r[f"{mod}_{k}"]) for k in TERMS]
+            assert all(0.0 <= v <= 1.0 for v in terms)
+            assert float(r[f"{mod}_confidence"]) == pytest.approx(np.prod(terms), abs=1e-3)
+        assert r["visible_snr_db"] == "" and r["acoustic_snr_db"] != ""  # a level map has a contrast
+        assert abs(float(r["prediction_x"]) - float(r["x"])) < 10
+
+
+def test_track_paper_rule_writes_the_paper_columns_only(seq, tmp_path):
+    out = tmp_path / "paper"
+    assert _track(seq, out, "--fusion", "paper", "--groundtruth", str(seq / "groundtruth.txt")) == 0
+    with open(out / "frames.csv") as f:
+        head = next(csv.reader(f))
+    per = ("x", "y", "w", "h", "score", "peak_x", "peak_y", "peak_score", "std", "gated", "weight")
+    assert head == ["frame", "time", "x", "y", "w", "h", "score", *(f"{m}_{c}" for m in ("visible", "acoustic")
+                                                                    for c in per)]
+    assert json.loads((out / "metrics.json").read_text())["fusion"] == "paper"
+
+
+def test_track_paper_options_under_the_adaptive_rule(seq, tmp_path, capsys):
+    assert _track(seq, tmp_path / "a", "--no-gate") == 2
+    err = capsys.readouterr().err
+    assert "gate" in err and "paper" in err and len(err.strip().splitlines()) == 1
+    assert _track(seq, tmp_path / "b", "--feedback", "--compare", "vtm") == 2  # feedback: the paper rule only
+    assert "feedback" in capsys.readouterr().err
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()
+    # vtm uses the gate option, so it is not ignored
+    assert _track(seq, tmp_path / "c", "--no-gate", "--compare", "vtm") == 0
+    assert _track(seq, tmp_path / "d", "--no-gate", "--fusion", "paper") == 0
 
 
 @pytest.mark.parametrize("tracker", ["vpf", "camshift"])
@@ -159,11 +195,22 @@ def test_track_start_and_frames_align_groundtruth(seq, tmp_path):
     np.testing.assert_array_equal(read_boxes(out / "boxes.txt")[0], [6, 12, 10, 8])
 
 
-def test_track_scale_options(seq, tmp_path):
+@pytest.mark.parametrize("fusion", ["paper", "adaptive"])
+def test_track_scale_options(seq, tmp_path, fusion):
     out = tmp_path / "sc"
-    assert _track(seq, out, "--groundtruth", str(seq / "groundtruth.txt"), "--audio-scale", "0.5") == 0
+    assert _track(seq, out, "--groundtruth", str(seq / "groundtruth.txt"), "--audio-scale", "0.5",
+                  "--fusion", fusion) == 0
     rep = json.loads((out / "metrics.json").read_text())
     assert rep["metrics"]["rspev"] < 3.0
     with open(out / "frames.csv") as f:
         rows = list(csv.DictReader(f))
-    assert all(float(r["acoustic_x"]) % 2 == 0 for r in rows[1:])  # half-size grid: 2 px steps
+    if fusion == "paper":
+        assert all(float(r["acoustic_x"]) % 2 == 0 for r in rows[1:])  # half-size grid: 2 px steps
+    else:  # sub-pixel peaks on the half-size grid, offset by the map's learnt bias: any position
+        assert all(np.isfinite(float(r["acoustic_x"])) for r in rows)
+
+
+def test_adaptive_rule_without_a_frame_rate_says_what_it_assumes(seq, tmp_path, capsys):
+    out = tmp_path / "nofps"
+    assert main(["track", "--visible", str(seq / "visible.npy"), "--init", "6,12,10,8", "--out", str(out)]) == 0
+    assert "assumes 25 frames/s" in capsys.readouterr().err

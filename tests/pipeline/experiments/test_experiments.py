@@ -126,3 +126,31 @@ def test_cli_rejects_bad_input(capsys):
         ex.make_config("huge")
     with pytest.raises(InputError, match="unknown experiment"):
         ex.run_experiments(_micro(), "/tmp/unused-experiments-out", only=["nope"])
+
+
+def test_av_reports_the_adaptive_rule_beside_the_paper_rule(micro_run):
+    out, results = micro_run
+    res = results["av"]["results"]["av-drone"]
+    assert {"fusion", "adaptive fusion (ours)", "acoustic-tm"} <= set(res)
+    report = (out / "REPORT.md").read_text()
+    assert "| adaptive fusion (ours) |" in report  # in the beyond-the-paper table, not in Tables 3-4
+    tables = report.split("**Beyond the paper (ours)**")[0]
+    assert "adaptive fusion" not in tables.split("## The fusion paper")[1]
+    assert (out / "av_drone_adaptive_weights.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_fusion_goals_experiment(tmp_path):
+    cfg = _micro()
+    results = ex.run_experiments(cfg, tmp_path, only=["fusion-goals"])
+    r = results["fusion-goals"]
+    assert not r.get("error"), r.get("error")
+    names = [row["name"] for row in r["rows"]]
+    assert names == [f"stress-{c} seed 0" for c in cfg.goal_conditions]
+    report = (tmp_path / "REPORT.md").read_text()
+    assert "## Beyond the fusion paper" in report
+    verdicts = [ln for ln in report.splitlines() if ln.startswith("| stress-")]
+    assert len(verdicts) == len(names)
+    met = sum(ln.rstrip().endswith("| met | met |") for ln in verdicts)
+    assert r["met"] == met and f"**{met} of {len(names)}**" in report
+    with open(tmp_path / "fusion_goals.csv") as f:
+        assert len(f.readlines()) == 1 + 4 * len(names)  # header, then one row per sequence and tracker

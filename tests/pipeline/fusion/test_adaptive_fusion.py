@@ -197,7 +197,11 @@ def test_paper_rule_has_no_terms_and_adaptive_rejects_paper_options():
     with pytest.raises(ValueError, match="fusion must be"):
         FusionTracker(first, truth[0], fusion="mean")
     with pytest.raises(ValueError, match="fusion='adaptive'"):
-        FusionTracker(first, truth[0], adaptive={"fps": 30})
+        FusionTracker(first, truth[0], fusion="paper", adaptive={"fps": 30})
+    with pytest.raises(ValueError, match="fusion='adaptive'"):
+        FusionTracker(first, truth[0], fusion="paper", fps=30)
+    default = FusionTracker(first, truth[0], fps=30, adaptive={"fps": 12, "max_speed": 0.25})
+    assert default.fusion == "adaptive" and default.rule.params.fps == 30 and default.rule.params.max_speed == 0.25
     with pytest.raises(ValueError, match="max_speed"):
         AdaptiveParameters(max_speed=0)
     steps, _ = _run(_adaptive(streams, truth), streams)
@@ -267,3 +271,59 @@ def test_goals_table_verdicts():
     assert lines[2].endswith("| met | met |")  # within 0.02 in F and 2 px in RSPEV of the acoustic tracker
     assert lines[3].endswith("| MISSED | MISSED |")
     assert "mean of 1 analogue runs" in lines[4] and "0.79 / 6.5" in lines[4] and "met (<= 22)" in lines[4]
+
+
+# --------------------------------------------------------------------------- measurement scatter, consistency
+def _jittered_acoustic(streams, truth, sigma, seed=3, shift=None):
+    """Acoustic maps whose blob centre is the target's plus Gaussian jitter of ``sigma`` px per axis
+    (and, on frames in ``shift``, moved by that many px in x)."""
+    r = np.random.default_rng(seed)
+    T = len(truth)
+    yy, xx = np.mgrid[:H, :W]
+    ac = (0.02 * r.random((T, H, W))).astype(np.float32)
+    for t in range(T):
+        cx, cy = truth[t, 0] + BW / 2 + sigma * r.standard_normal(), truth[t, 1] + BH / 2 + sigma * r.standard_normal()
+        if t == 0:
+            cx, cy = truth[t, 0] + BW / 2, truth[t, 1] + BH / 2
+        if shift and t in shift[0]:
+            cx += shift[1]
+        ac[t] += np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * 3.0 ** 2))
+    return {"visible": streams["visible"], "acoustic": ac}
+
+
+def test_measurement_scatter_is_learnt_from_the_innovations():
+    streams, truth = _streams(T=40, speed=(1.0, 0.25))
+    sigma = 2.0
+    fz = _adaptive(_jittered_acoustic(streams, truth, sigma), truth)
+    prior = fz.rule.mods[1].variance
+    _run(fz, _jittered_acoustic(streams, truth, sigma))
+    v_vis, v_ac = (m.variance for m in fz.rule.mods)
+    # the acoustic map's learnt scatter is its jitter (per axis), not its lobe's width; the sharp video
+    # peak's stays small; neither vouches for itself through the fused estimate it dominates
+    assert 0.4 * sigma ** 2 <= v_ac <= 2.5 * sigma ** 2, (prior, v_ac)
+    assert v_vis < 1.0 < v_ac
+
+
+def test_a_modality_a_few_pixels_off_the_target_is_not_averaged_in():
+    streams, truth = _streams(T=24, speed=(1.0, 0.25))
+    moved = (18, 19, 20)
+    # 5 px: under half the box diagonal, but far outside both modalities' learnt scatter
+    st = _jittered_acoustic(streams, truth, 0.0, shift=(moved, 5.0))
+    steps, boxes = _run(_adaptive(st, truth), st)
+    assert _err(boxes, truth)[list(moved)].max() <= 1.0
+    w = np.stack([s.weights for s in steps])
+    assert (w[list(moved), 0] == 1.0).all()
+
+
+def test_weights_figure_shows_the_terms(tmp_path):
+    import matplotlib.image as mpimg
+
+    from vibrotrack.pipeline.fusion.figures import plot_weights
+
+    streams, truth = _streams(T=8, silent=(4, 5))
+    steps, _ = _run(_adaptive(streams, truth), streams)
+    w = np.stack([s.weights for s in steps])
+    plain = plot_weights(w, ["visible", "acoustic"], tmp_path / "plain.png")
+    why = plot_weights(w, ["visible", "acoustic"], tmp_path / "why.png", terms=weight_terms(steps),
+                       modes=[s.explanation["mode"] for s in steps])
+    assert mpimg.imread(why).shape[0] > 1.8 * mpimg.imread(plain).shape[0]  # one panel per modality below

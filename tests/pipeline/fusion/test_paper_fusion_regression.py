@@ -107,9 +107,12 @@ def test_fixture_exercises_the_gate(stored):
     assert gated[:, 0].any() and gated[:, 1].any()
 
 
-def test_paper_rule_is_the_default(stored):
-    boxes, weights, mods = run(None, {}, stored["visible"], stored["acoustic"], stored["box"])
-    np.testing.assert_array_equal(mods[..., [0, 1, 5]], stored["default/paper/mods"][..., [0, 1, 5]])
+def test_default_rule_is_adaptive_and_paper_is_asked_for_by_name(stored):
+    vis, ac, box = stored["visible"], stored["acoustic"], stored["box"]
+    first = {"visible": vis[0], "acoustic": ac[0]}
+    default, paper = FusionTracker(first, box), FusionTracker(first, box, fusion="paper")
+    assert default.fusion == "adaptive" and default.start(first).explanation is not None
+    assert paper.fusion == "paper" and paper.start(first).explanation is None
 
 
 @pytest.mark.parametrize("config", list(CONFIGS))

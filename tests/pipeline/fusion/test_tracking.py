@@ -200,7 +200,7 @@ def test_template_update_policies():
 def test_fusion_follows_acoustic_when_visible_is_occluded():
     occ = (5, 6, 7, 8)
     vis, ac, truth = _scene(T=12, occlude=occ)
-    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0])
+    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], fusion="paper")
     steps, boxes = _run(fz, {"visible": vis, "acoustic": ac})
     err = np.hypot(*(boxes[:, :2] - truth[:, :2]).T)
     vis_err = np.hypot(*(np.stack([s.modalities[0].box for s in steps])[:, :2] - truth[:, :2]).T)
@@ -215,7 +215,7 @@ def test_fusion_follows_acoustic_when_visible_is_occluded():
 def test_fusion_follows_visible_when_acoustic_has_distractor():
     dis = (4, 5, 6, 7, 8)
     vis, ac, truth = _scene(T=12, acoustic_distractor=dis)
-    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0])
+    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], fusion="paper")
     steps, boxes = _run(fz, {"visible": vis, "acoustic": ac})
     ac_err = np.hypot(*(np.stack([s.modalities[1].box for s in steps])[:, :2] - truth[:, :2]).T)
     err = np.hypot(*(boxes[:, :2] - truth[:, :2]).T)
@@ -226,7 +226,7 @@ def test_fusion_follows_visible_when_acoustic_has_distractor():
     assert (w[list(dis), 0] > 0.7).all()
     assert ac_err[-1] <= 1.5  # the acoustic tracker finds the target again when it sounds again
     # without the gate the acoustic tracker jumps to the other source, and pulls the fusion towards it
-    nogate = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], gate=False)
+    nogate = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], gate=False, fusion="paper")
     steps2, _ = _run(nogate, {"visible": vis, "acoustic": ac})
     for t in dis:
         m = steps2[t].modalities[1]
@@ -237,9 +237,9 @@ def test_fusion_three_modalities_and_batch_equals_steps():
     vis, ac, truth = _scene(T=9, occlude=(4, 5))
     vib = (ac > 0.5).astype(np.uint8) * 255  # a V-like binary map
     streams = {"visible": vis, "acoustic": ac, "vibration": vib}
-    a = FusionTracker({k: v[0] for k, v in streams.items()}, truth[0])
+    a = FusionTracker({k: v[0] for k, v in streams.items()}, truth[0], fusion="paper")
     steps_a, boxes_a = _run(a, streams)
-    b = FusionTracker({k: v[0] for k, v in streams.items()}, truth[0])
+    b = FusionTracker({k: v[0] for k, v in streams.items()}, truth[0], fusion="paper")
     assert b.batchable
     b.start({k: v[0] for k, v in streams.items()})
     steps_b = b.step_batch({k: v[1:5] for k, v in streams.items()})
@@ -252,7 +252,7 @@ def test_fusion_three_modalities_and_batch_equals_steps():
 
 def test_feedback_sets_every_gate_to_fused_estimate():
     vis, ac, truth = _scene(T=4)
-    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], feedback=True)
+    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], feedback=True, fusion="paper")
     assert not fz.batchable
     fz.start({"visible": vis[0], "acoustic": ac[0]})
     s = fz.step({"visible": vis[1], "acoustic": ac[1]})
@@ -263,7 +263,7 @@ def test_feedback_sets_every_gate_to_fused_estimate():
 def test_constant_frames_give_finite_equal_weights():
     vis = np.full((3, H, W, 3), 77, np.uint8)
     ac = np.zeros((3, H, W), np.float32)
-    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, (30, 20, BW, BH))
+    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, (30, 20, BW, BH), fusion="paper")
     steps, boxes = _run(fz, {"visible": vis, "acoustic": ac})
     for s in steps:
         np.testing.assert_array_equal(s.weights, [0.5, 0.5])
@@ -277,7 +277,7 @@ def test_fusion_bad_inputs():
     vis, ac, truth = _scene(T=2)
     with pytest.raises(InputError, match="one pixel grid"):
         FusionTracker({"visible": vis[0], "acoustic": ac[0, :40]}, truth[0])
-    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0])
+    fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], fusion="paper")
     fz.start({"visible": vis[0], "acoustic": ac[0]})
     with pytest.raises(ValueError, match="missing modalities"):
         fz.step({"visible": vis[1]})
@@ -372,7 +372,7 @@ def test_scale_option_reports_input_pixels():
     vis2 = np.stack([cv2.resize(f, (W2, H2), interpolation=cv2.INTER_NEAREST) for f in vis])
     ac2 = np.stack([cv2.resize(f, (W2, H2), interpolation=cv2.INTER_LINEAR) for f in ac])
     truth2 = truth * 2
-    fz = FusionTracker({"visible": vis2[0], "acoustic": ac2[0]}, truth2[0], scale=0.5)
+    fz = FusionTracker({"visible": vis2[0], "acoustic": ac2[0]}, truth2[0], scale=0.5, fusion="paper")
     steps, boxes = _run(fz, {"visible": vis2, "acoustic": ac2})
     np.testing.assert_array_equal(boxes[:, 2:], truth2[:, 2:])
     assert np.hypot(*(boxes[:, :2] - truth2[:, :2]).T).max() <= 3.0

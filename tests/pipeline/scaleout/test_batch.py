@@ -236,7 +236,7 @@ def test_track_parallel_equals_sequential_fusion(client):
 
     streams, box = _av_streams()
     T, block = len(streams["visible"]), 8
-    tr = FusionTracker({k: v[0] for k, v in streams.items()}, box)
+    tr = FusionTracker({k: v[0] for k, v in streams.items()}, box, fusion="paper")
     ref = [tr.start({k: v[0] for k, v in streams.items()})]
     for s in range(1, T, block):
         ref += tr.step_batch({k: v[s:s + block] for k, v in streams.items()})
