@@ -123,9 +123,9 @@ def warmup_plan(only=None, *, locate=None, track_frame_size=TRACK_FRAME_SIZE,
     if "track" in only:
         for channels in (1, 3):
             for dt in TRACK_DTYPES:
-                plan.append((f"track: correlation, {'gray' if channels == 1 else 'RGB'} {np.dtype(dt).name}, "
-                             f"frames {W}x{H}, template {w}x{h}",
-                             lambda c=channels, dt=dt: _track_step((W, H), (w, h), c, dt)))
+                name = (f"track: correlation, {'gray' if channels == 1 else 'RGB'} {np.dtype(dt).name}, "
+                        f"frames {W}x{H}, template {w}x{h}")
+                plan.append((name, lambda c=channels, dt=dt: _track_step((W, H), (w, h), c, dt)))
     if "acoustic" in only:
         plan.append(("acoustic: beamformer, classic steering, diagonal removed", _acoustic_step))
     return plan
