@@ -5,6 +5,7 @@ does), validated against the package's schema.json. Benchmarks measure; these te
 that the harness runs, records what it should and renders it: no timing assertions.
 """
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -31,20 +32,22 @@ def move_max_twin(frames, n, state=None):
 '''
 
 
-OWN_SUITES = ["iir", "window"]
-#: the other areas' suites, each run on its own below (so that --durations shows what each costs)
-OTHER_SUITES = [s for s in runner.discover_suites(opt_in=False) if s not in OWN_SUITES]
+#: every suite that runs by default, and on the CPU the opt-in batch suite (Dask workers on the CPU:
+#: run once), all in one run of the harness (one host fingerprint, one worker per suite)
+SUITES = runner.discover_suites(opt_in=False)
+BATCH = os.environ.get("VIBROTRACK_ARCH", "cpu") == "cpu" and importlib.util.find_spec("distributed") is not None
 
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory, taichi_arch):
-    """A --quick run of the single-kernel suites with a registered variant."""
+    """A --quick run of every suite with a registered variant."""
     out = tmp_path_factory.mktemp("bench")
     variant = out / "my_variant.py"
     variant.write_text(VARIANT_SOURCE)
-    run_doc, paths = runner.run(OWN_SUITES, [taichi_arch], quick=True, out=out / "run",
-                                 variant_specs=[str(variant)], timeout=240, log=None)
-    return run_doc, paths, OWN_SUITES
+    suites = SUITES + (["batch"] if BATCH else [])
+    run_doc, paths = runner.run(suites, [taichi_arch], quick=True, out=out / "run",
+                                 variant_specs=[str(variant)], timeout=600, log=None)
+    return run_doc, paths, suites
 
 
 def test_discovers_suites_by_module():
@@ -56,47 +59,40 @@ def test_discovers_suites_by_module():
         assert (known in suites) == (path.is_file() and "\ndef run_suite(" in path.read_text())
 
 
-def _check_run(run_doc, paths, suites, arch):
+def test_quick_run_validates(quick_run, taichi_arch):
+    run_doc, paths, suites = quick_run
     assert run_doc["errors"] == [], run_doc["errors"]
     schema.validate(run_doc)
     on_disk = json.loads(Path(paths["json"]).read_text())
     schema.validate(on_disk)
-    assert on_disk["kind"] == "bench-run" and on_disk["archs"] == [arch]
+    assert on_disk["kind"] == "bench-run" and on_disk["archs"] == [taichi_arch]
     assert sorted(d["suite"] for d in run_doc["documents"]) == sorted(suites)
-    for p in paths["suite_json"]:
-        doc = json.loads(Path(p).read_text())
-        schema.validate(doc)
-        assert doc["machine"]["arch"] == arch
-        assert doc["machine"]["device"] and doc["machine"]["taichi"] and doc["machine"]["numpy"]
-        fp = doc["machine"]["host"]  # the run's fingerprint, bandwidth included, in every document
-        assert fp == on_disk["documents"][0]["machine"]["host"] and fp["memory_bandwidth_gbs"] > 0
-        assert fp["cores"] == os.cpu_count() and fp["taichi"] == doc["machine"]["taichi"]
-        assert doc["results"], f"{doc['suite']} produced no records"
+    assert len(paths["suite_json"]) == len(suites)
     md = Path(paths["markdown"]).read_text()
-    for suite in suites:
-        assert f"## {suite}" in md
     assert f"- host: {report.describe_host(on_disk['documents'][0]['machine']['host'])}" in md
 
 
-def test_own_suites_run_and_validate(quick_run, taichi_arch):
-    run_doc, paths, suites = quick_run
-    _check_run(run_doc, paths, suites, taichi_arch)
+@pytest.mark.parametrize("suite", SUITES)
+def test_suite_document_validates(quick_run, taichi_arch, suite):
+    run_doc, paths, _ = quick_run
+    on_disk = json.loads(Path(paths["json"]).read_text())
+    [path] = [p for p in paths["suite_json"] if Path(p).stem == suite]
+    doc = json.loads(Path(path).read_text())
+    schema.validate(doc)
+    assert doc["suite"] == suite and doc["machine"]["arch"] == taichi_arch
+    assert doc["machine"]["device"] and doc["machine"]["taichi"] and doc["machine"]["numpy"]
+    fp = doc["machine"]["host"]  # the run's fingerprint, bandwidth included, in every document
+    assert fp == on_disk["documents"][0]["machine"]["host"] and fp["memory_bandwidth_gbs"] > 0
+    assert fp["cores"] == os.cpu_count() and fp["taichi"] == doc["machine"]["taichi"]
+    assert doc["results"], f"{suite} produced no records"
+    assert f"## {suite}" in Path(paths["markdown"]).read_text()
 
 
-@pytest.mark.parametrize("suite", OTHER_SUITES)
-def test_other_suites_quick_run_validates(suite, taichi_arch, tmp_path):
-    run_doc, paths = runner.run([suite], [taichi_arch], quick=True, out=tmp_path, timeout=600, log=None,
-                                 plot=False)
-    _check_run(run_doc, paths, [suite], taichi_arch)
-
-
-@pytest.mark.skipif(os.environ.get("VIBROTRACK_ARCH", "cpu") != "cpu", reason="Dask workers on the CPU: run once")
-def test_opt_in_batch_suite_runs_only_when_named(tmp_path):
-    pytest.importorskip("distributed")
-    assert "batch" in runner.discover_suites() and "batch" not in runner.discover_suites(opt_in=False)
-    run_doc, paths = runner.run(["batch"], ["cpu"], quick=True, out=tmp_path, timeout=600, log=None, plot=False)
-    _check_run(run_doc, paths, ["batch"], "cpu")
-    recs = run_doc["documents"][0]["results"]
+@pytest.mark.skipif(not BATCH, reason="Dask workers on the CPU (run once), with distributed installed")
+def test_opt_in_batch_suite_runs_only_when_named(quick_run):
+    assert "batch" in runner.discover_suites() and "batch" not in SUITES
+    run_doc, _, _ = quick_run
+    recs = next(d for d in run_doc["documents"] if d["suite"] == "batch")["results"]
     assert {(r["kernel"], r["impl"]) for r in recs} == {
         ("locate", "sequential"), ("locate", "dask-1"), ("locate", "dask-2"),
         ("tiled_feature", "dask-2-tiles"), ("tiled_feature", "one-process")}

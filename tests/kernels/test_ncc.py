@@ -134,14 +134,17 @@ def test_large_bright_frame_denominators(rng):
         assert abs(got[y, x] - exact) <= PARITY, (y, x, got[y, x], exact)
 
 
-def test_720p_fft_parity(rng):
+def test_720p_fft_parity(rng, monkeypatch, arch):
     """A frame large enough for 1024-point transforms and long window sums (on lavapipe a shader
-    loop past ~65k iterations stops silently: the kernels keep their work items short)."""
+    loop past ~65k iterations stops silently: the kernels keep their work items short); on CPU, of
+    matcher.PIPELINE_MIN_PIXELS and up, so it takes the one-launch kernel."""
+    launched = _spy_pipeline(monkeypatch)
     img = _image(rng, np.uint8, (720, 1280))
     tpl = img[300:364, 500:564].copy()
     got = kernels.match_template(img, tpl, method="fft")
     assert np.abs(got - ref.match_template(img, tpl)).max() <= PARITY
     assert kernels.surface_stats(got).x == 500
+    assert bool(launched) == (arch == "cpu")
 
 
 def test_direct_batch_rgb_matches_fft(rng):
@@ -263,14 +266,47 @@ def test_matcher_stats_equal_surface_stats(rng, channels):
     assert (st.x[1], st.y[1]) == (9, 5) and st.max[1] > 1 - 1e-5
 
 
+#: Frames for the CPU one-launch kernel (fft_pipeline_kernel_v). It serves frames of
+#: matcher.PIPELINE_MIN_PIXELS (256x256) and up; the tests below lower that threshold to these
+#: frames (the kernel takes the frame and template sizes at run time, its transform sizes N0 x N1 =
+#: 48 x 48 at compile time), so its variants compile in seconds, and share one geometry: the gray
+#: template's width leaves 1 column past a multiple of 8, the colour one's none (the two forms of
+#: the denominators' window sums). test_720p_fft_parity runs the kernel at the default threshold.
+ONE_LAUNCH_HW = (40, 52)
+GRAY_TPL, RGB_TPL = (11, 17), (10, 16)
+
+
+@pytest.fixture
+def one_launch(monkeypatch):
+    """On CPU frames of ONE_LAUNCH_HW take the one-launch kernel (other archs have no such kernel
+    and run the same tests on their FFT kernels); returns the list of the one-launch kernel's
+    variants launched, so that each test checks that it ran that path."""
+    monkeypatch.setattr(matcher, "PIPELINE_MIN_PIXELS", ONE_LAUNCH_HW[0] * ONE_LAUNCH_HW[1])
+    return _spy_pipeline(monkeypatch)
+
+
+def _spy_pipeline(monkeypatch):
+    launched = []
+    real = matcher.fft_pipeline_kernel_v
+
+    def spy(*key):
+        launched.append(key)
+        return real(*key)
+
+    monkeypatch.setattr(matcher, "fft_pipeline_kernel_v", spy)
+    return launched
+
+
 @pytest.mark.parametrize("channels,dtype", [(1, np.uint8), (3, np.float32)])
-def test_large_frames_single_launch_path(rng, channels, dtype):
-    # frames of >= 256x256 take the one-launch CPU pipeline: same surfaces (cv2) and same statistics
-    shape = (256, 272) if channels == 1 else (256, 272, 3)
+def test_single_launch_path(rng, one_launch, arch, channels, dtype):
+    # the one-launch CPU pipeline: same surfaces (cv2) and same statistics
+    shape = ONE_LAUNCH_HW if channels == 1 else ONE_LAUNCH_HW + (3,)
+    region = (4, 2, 20, 15) if channels == 1 else None
     img = _image(rng, dtype, (2,) + shape)
-    tpl = np.ascontiguousarray(img[1, 40:73, 100:141])
+    th, tw = GRAY_TPL
+    tpl = np.ascontiguousarray(img[1, 5:5 + th, 9:9 + tw])
     m = kernels.TemplateMatcher(tpl, shape, method="fft")
-    s, st = m.stats(img, None if channels == 3 else (90, 30, 20, 20))
+    s, st = m.stats(img, region)
     for t in range(2):
         want = np.mean([ref.match_template(np.ascontiguousarray(img[t][..., c]), np.ascontiguousarray(tpl[..., c]))
                         for c in range(channels)], axis=0) if channels == 3 else ref.match_template(img[t], tpl)
@@ -280,22 +316,29 @@ def test_large_frames_single_launch_path(rng, channels, dtype):
     # batch (the first launch group carries the template) and on one frame
     np.testing.assert_array_equal(kernels.match_template(img, tpl, method="fft"), s)
     np.testing.assert_array_equal(kernels.match_template(img[1], tpl, method="fft"), s[1])
-    again = kernels.surface_stats(s, None if channels == 3 else (90, 30, 20, 20))
+    again = kernels.surface_stats(s, region)
     np.testing.assert_array_equal(st.x, again.x)
     np.testing.assert_array_equal(st.y, again.y)
     np.testing.assert_array_equal(st.max, again.max)
     np.testing.assert_allclose(st.std, again.std, rtol=0, atol=1e-12)
-    assert (st.x[1], st.y[1]) == (100, 40)
+    assert (st.x[1], st.y[1]) == (9, 5)
+    if arch != "cpu":
+        return
+    # stats, surface, one-shot (template in the launch): (N0, N1, C, ..., with_stats, with_template, serial)
+    assert {k[-3:] for k in one_launch} == {(True, False, False), (False, False, False), (False, True, False)}
+    assert {k[:3] for k in one_launch} == {(48, 48, channels)}
 
 
-@pytest.mark.parametrize("shape,method", [((256, 272), "fft"), ((256, 272, 3), "fft"), ((H, W), "fft"),
-                                          ((H, W, 3), "direct")])
-def test_set_template_equals_new_matcher(rng, shape, method):
+@pytest.mark.parametrize("path,shape,method", [("one-launch", ONE_LAUNCH_HW, "fft"),
+                                               ("one-launch", ONE_LAUNCH_HW + (3,), "fft"),
+                                               ("separate", (H, W), "fft"), ("separate", (H, W, 3), "direct")])
+def test_set_template_equals_new_matcher(rng, request, arch, path, shape, method):
     # a tracker's template update: set_template gives the surfaces of a new matcher, bit for bit,
-    # through flat (all-zero surface) templates and back, on the one-launch path (256x272: the
-    # template's transform then runs in the next launch), the separate FFT kernels and the direct path
+    # through flat (all-zero surface) templates and back, on the one-launch path (the template's
+    # transform then runs in the next launch), the separate FFT kernels and the direct path
+    launched = request.getfixturevalue("one_launch") if path == "one-launch" else None
     img = _image(rng, np.uint8, (2,) + shape)
-    h, w = (33, 41) if shape[0] == 256 else (9, 7)
+    h, w = (GRAY_TPL if len(shape) == 2 else RGB_TPL) if path == "one-launch" else (9, 7)
     tpls = [np.ascontiguousarray(img[0, 5:5 + h, 9:9 + w]), np.ascontiguousarray(img[1, 20:20 + h, 3:3 + w]),
             np.full(img[0, :h, :w].shape, 7, np.uint8), np.ascontiguousarray(img[1, 2:2 + h, 30:30 + w])]
     m = kernels.TemplateMatcher(tpls[0], shape, method=method)
@@ -309,6 +352,8 @@ def test_set_template_equals_new_matcher(rng, shape, method):
         frames = img[1] if i in (1, 2) else img
         got = m.stats(frames)[0] if i == 1 else m.surface(frames)
         np.testing.assert_array_equal(got, fresh.surface(frames))
+    if launched is not None and arch == "cpu":  # the updates' transforms ran in the frames' launches (with and without stats)
+        assert {k[-3:-1] for k in launched} >= {(True, True), (False, True)}
     twin = ref.TemplateMatcher(tpls[0], shape)
     twin.set_template(tpls[1])
     np.testing.assert_allclose(twin.surface(img[0]), kernels.TemplateMatcher(tpls[1], shape).surface(img[0]),
@@ -319,21 +364,23 @@ def test_set_template_equals_new_matcher(rng, shape, method):
 
 
 def _one_launch_case(rng):
-    """A gray batch, a colour frame and their templates for the one-launch kernel (>= 256x256)."""
-    gray = _image(rng, np.uint8, (3, 256, 272))
-    rgb = _image(rng, np.uint8, (256, 272, 3))
-    return gray, gray[1, 40:73, 100:141].copy(), rgb, rgb[30:62, 50:98].copy()
+    """A gray batch, a colour frame and their templates for the one-launch kernel (ONE_LAUNCH_HW)."""
+    gray = _image(rng, np.uint8, (3,) + ONE_LAUNCH_HW)
+    rgb = _image(rng, np.uint8, ONE_LAUNCH_HW + (3,))
+    (gh, gw), (ch, cw) = GRAY_TPL, RGB_TPL
+    return gray, gray[1, 4:4 + gh, 10:10 + gw].copy(), rgb, rgb[3:3 + ch, 5:5 + cw].copy()
 
 
 def _one_launch_results(gray, tg, rgb, tc):
-    m = kernels.TemplateMatcher(tg, gray.shape[1:], method="fft")
-    s, st = m.stats(gray, (90, 30, 20, 20))
-    return [s, st.x, st.y, st.max, m.surface(gray[0]), kernels.match_template(gray[2], tg, method="fft"),
-            kernels.match_template(rgb, tc, method="fft"),
-            kernels.TemplateMatcher(tc, rgb.shape, method="fft").surface(rgb)]
+    """Surfaces and statistics from two forms of the one-launch kernel: a gray batch with the
+    statistics and a template update transformed in the same launch, and a colour frame."""
+    m = kernels.TemplateMatcher(np.ascontiguousarray(tg[::-1]), gray.shape[1:], method="fft")
+    m.set_template(tg)
+    s, st = m.stats(gray, (2, 3, 9, 8))
+    return [s, st.x, st.y, st.max, kernels.TemplateMatcher(tc, rgb.shape, method="fft").surface(rgb)]
 
 
-def test_single_launch_participants(rng, monkeypatch, arch):
+def test_single_launch_participants(rng, monkeypatch, one_launch, arch):
     # the one-launch kernel's participants claim work items from shared counters and wait only for
     # items another participant claimed: more participants than threads (those past the threads
     # run after the others and find every item taken) give the same numbers, bit for bit
@@ -345,9 +392,10 @@ def test_single_launch_participants(rng, monkeypatch, arch):
         monkeypatch.setattr(matcher, "_PIPELINE_WORKERS", workers)
         for a, b in zip(_one_launch_results(*case), want):
             np.testing.assert_array_equal(a, b)
+    assert {k[2] for k in one_launch} == {1, 3}
 
 
-def test_single_launch_one_thread(rng, tmp_path, arch):
+def test_single_launch_one_thread(rng, tmp_path, one_launch, arch):
     # with cpu_max_num_threads=1 the one-launch kernel runs serially in the calling thread (another
     # compiled form, so another process): the same results as with the thread pool, to float32
     # rounding (LLVM compiles the serial loop's arithmetic a little differently: ~1 ulp)
@@ -359,10 +407,17 @@ def test_single_launch_one_thread(rng, tmp_path, arch):
         "import sys, numpy as np\n"
         "sys.path[:0] = sys.argv[1].split('|')\n"
         "from vibrotrack import kernels\n"
-        "from test_ncc import _one_launch_results\n"
+        "from vibrotrack.kernels._correlation import matcher\n"
+        "from test_ncc import ONE_LAUNCH_HW, _one_launch_results, _spy_pipeline\n"
         "kernels.init('cpu', cpu_max_num_threads=1)\n"
-        "z = np.load(sys.argv[2])\n"
-        "np.savez(sys.argv[3], *_one_launch_results(*[z[f'arr_{i}'] for i in range(4)]))\n"
+        "matcher.PIPELINE_MIN_PIXELS = ONE_LAUNCH_HW[0] * ONE_LAUNCH_HW[1]\n"
+        "import pytest\n"
+        "with pytest.MonkeyPatch.context() as mp:\n"
+        "    launched = _spy_pipeline(mp)\n"
+        "    z = np.load(sys.argv[2])\n"
+        "    out = _one_launch_results(*[z[f'arr_{i}'] for i in range(4)])\n"
+        "assert launched and all(k[-1] for k in launched), launched  # the serial form\n"
+        "np.savez(sys.argv[3], *out)\n"
     )
     subprocess.run([sys.executable, "-c", code, f"{Path(__file__).parent}|{Path(__file__).parents[1]}", str(tmp_path / "case.npz"),
                     str(tmp_path / "out.npz")], check=True, capture_output=True, timeout=600)
@@ -372,6 +427,7 @@ def test_single_launch_one_thread(rng, tmp_path, arch):
             np.testing.assert_allclose(got[f"arr_{i}"], b, rtol=0, atol=1e-6)
         else:
             np.testing.assert_array_equal(got[f"arr_{i}"], b)
+    assert one_launch and not any(k[-1] for k in one_launch)  # the thread-pool form
 
 
 def test_fft_geometry_split():
