@@ -338,7 +338,7 @@ def _beyond_paper(results, variants, extra, cols, seqs, order, means):
           "acoustic maps alone; `fusion+feedback`: the fused estimate fed back as every modality's previous "
           "position (the gate then follows the fused track); `adaptive fusion`: the default rule of "
           "`vibrotrack track` (confidence-aware weights, a motion prior, loss recovery, anchored template "
-          "updates, scale; docs/method.md §2.7); fusion rules recomputed from the same per-modality "
+          "updates; docs/method.md §2.7); fusion rules recomputed from the same per-modality "
           "estimates as `PAVF`: gate-aware (a modality whose peak the gate rejected in this frame gets weight 0), "
           "winner-take-all (the modality with the largest sigma S), squared weights. "
           + ("`fusion+vibration`: N-modality fusion with the sequence's vibration map stream."

@@ -61,9 +61,9 @@ agreed with the fused estimate with confidence >= :attr:`~AdaptiveParameters.upd
 no competitor close; the template matched is the blend ``a * anchor + (1 - a) * running``
 (:attr:`~AdaptiveParameters.anchor_weight`), so it cannot drift onto a distractor.
 
-Scale: on confident frames the appearance modality's template is matched, resized by
-``1 / (1 + step), 1, 1 + step``, in a small region around the fused box; the box grows or shrinks
-by one step where a resized template fits better.
+Scale (off by default, :attr:`~AdaptiveParameters.scale_step`): on confident frames the appearance
+modality's template is matched, resized by ``1 / (1 + step), 1, 1 + step``, in a small region around
+the fused box; the box grows or shrinks by one step where a resized template fits better.
 """
 
 from __future__ import annotations
@@ -131,7 +131,11 @@ class AdaptiveParameters:
     anchor_weight : float
         Share of the first template in the template matched.
     scale_step : float
-        Relative box-size step tried per frame (0.05: +-5 %); 0 disables scale estimation.
+        Relative box-size step tried per frame (0.05: +-5 %); 0 (the default) disables scale
+        estimation. Matching resized templates cannot tell a change of appearance (a yawing drone, a
+        turning head) from a change of size: on the 640 x 480 drone analogue the box shrank to half
+        its size and the track left the drone (mean corner error 121 px with steps of 0.05, 14 px
+        without). For a target of fixed appearance that approaches or recedes, 0.05 follows it.
     min_measurement_std : float
         Floor on a modality's measurement scatter (pixels): positions are integers on the matching
         grid, refined to sub-pixel; below this they are not believed.
@@ -152,7 +156,7 @@ class AdaptiveParameters:
     update_confidence: float = 0.5
     template_rate: float = 0.1
     anchor_weight: float = 0.5
-    scale_step: float = 0.05
+    scale_step: float = 0.0
     min_measurement_std: float = 0.5
 
     def __post_init__(self):

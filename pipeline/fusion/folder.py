@@ -79,7 +79,7 @@ TRACK_PARAMETERS = {p.name: p for p in [
     Parameter("modalities", names, None,
               "comma-separated modalities the fusion uses (default: all given: visible,acoustic,vibration)"),
     Parameter("fusion", text, "adaptive", "fusion rule: adaptive (default: confidence-aware weights, motion prior, "
-                                          "loss recovery, template care, scale) or paper (the fusion paper's rule, "
+                                          "loss recovery, template care) or paper (the fusion paper's rule, "
                                           "bit for bit)", choices=("adaptive", "paper")),
     Parameter("video", flag, False, "write overlay.mp4 with the boxes"),
     Parameter("figures", flag, False, "write the figures (PNG)"),

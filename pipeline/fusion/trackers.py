@@ -28,7 +28,7 @@ surface spread are measured at the initial position.
 ``FusionTracker(fusion="paper")`` is the rule above, bit for bit the paper's. The default,
 ``fusion="adaptive"``, replaces the weights, the gate, the template policy and the fixed box by the
 rule of :mod:`.adaptive` (confidence terms per modality, a motion prior, loss recovery, anchored
-template updates, scale), on the same per-modality template trackers.
+template updates, optionally scale), on the same per-modality template trackers.
 """
 
 from __future__ import annotations
@@ -447,7 +447,7 @@ class FusionTracker:
         Initial ``x, y, w, h``.
     fusion : {"adaptive", "paper"}
         ``adaptive`` (default): confidence-aware weights, a motion prior, loss recovery, template
-        care and scale (:mod:`.adaptive`); ``paper``: the paper's weights ``sigma_i S_i``,
+        care and, optionally, scale (:mod:`.adaptive`); ``paper``: the paper's weights ``sigma_i S_i``,
         per-modality gates and a fixed box (docs/method.md §2.4).
     fps : float, optional
         Adaptive rule: the video's frame rate (frames/s), which turns the rule's time constants into

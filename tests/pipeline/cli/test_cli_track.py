@@ -178,7 +178,7 @@ def test_track_with_vibration_map_from_hfr_video(tmp_path):
     assert len(rows) == 40 and rows[0]["frame"] == "80" and "vibration_weight" in rows[0]
     x_true = 8 + 119 // 10 - 2
     assert abs(float(rows[-1]["vibration_x"]) - x_true) <= 1  # the map trails and blurs the motion a little
-    assert float(rows[-1]["visible_x"]) == x_true
+    assert abs(float(rows[-1]["visible_x"]) - x_true) <= 0.5  # the adaptive rule refines peaks to sub-pixel
     assert abs(float(rows[-1]["x"]) - x_true) <= 1
     assert read_boxes(out / "boxes.txt").shape == (40, 4)
 

@@ -327,3 +327,28 @@ def test_weights_figure_shows_the_terms(tmp_path):
     why = plot_weights(w, ["visible", "acoustic"], tmp_path / "why.png", terms=weight_terms(steps),
                        modes=[s.explanation["mode"] for s in steps])
     assert mpimg.imread(why).shape[0] > 1.8 * mpimg.imread(plain).shape[0]  # one panel per modality below
+
+
+def test_scale_estimation_is_off_by_default_and_follows_an_approach_when_on(tmp_path):
+    from vibrotrack.pipeline.fusion.trackers import FusionTracker
+
+    from vibrotrack.pipeline.fusion.evaluate import load_sequence
+    from vibrotrack.pipeline.synth.stress import make_stress_sequence
+
+    assert AdaptiveParameters().scale_step == 0
+    # 320 x 240: a box of ~28 px, whose 5 % steps are more than a pixel
+    make_stress_sequence("approach", tmp_path / "approach", seed=1, size=(320, 240), duration=1.5, maps="psf")
+    seq = load_sequence(tmp_path / "approach")
+    vis, ac, truth = seq["visible"], seq["acoustic"], seq["truth"]
+    streams = {"visible": vis, "acoustic": ac}
+    growth = truth[-1, 2] / truth[0, 2]
+    assert growth > 1.15
+    scales = {}
+    for step in (0.0, 0.05):
+        fz = FusionTracker({"visible": vis[0], "acoustic": ac[0]}, truth[0], fps=seq["fps"], matcher=MATCHER,
+                           adaptive={"scale_step": step})
+        steps, boxes = _run(fz, streams)
+        scales[step] = steps[-1].explanation["scale"]
+        np.testing.assert_allclose(boxes[-1, 2], fz.trackers[0].box_w * scales[step], rtol=1e-6)
+    assert scales[0.0] == 1.0
+    assert abs(scales[0.05] - growth) < 0.7 * abs(1.0 - growth)  # a good part of the way to the true size
