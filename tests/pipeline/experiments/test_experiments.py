@@ -134,8 +134,8 @@ def test_av_reports_the_adaptive_rule_beside_the_paper_rule(micro_run):
     assert {"fusion", "adaptive fusion (ours)", "acoustic-tm"} <= set(res)
     report = (out / "REPORT.md").read_text()
     assert "| adaptive fusion (ours) |" in report  # in the beyond-the-paper table, not in Tables 3-4
-    tables = report.split("**Beyond the paper (ours)**")[0]
-    assert "adaptive fusion" not in tables.split("## The fusion paper")[1]
+    tables = report.split("**Beyond the paper (ours)**")[0].split("## The fusion paper")[1]
+    assert not [ln for ln in tables.splitlines() if ln.startswith("| adaptive")]  # Tables 3-4: the paper's rule
     assert (out / "av_drone_adaptive_weights.png").read_bytes()[:4] == b"\x89PNG"
 
 
