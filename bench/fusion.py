@@ -125,25 +125,18 @@ def run_suite(quick=False, sizes=None, repeats=5):
             results.append(record(SUITE, "FusionTracker", impl, label, timing, T, "frames/s", params,
                                   pixels=H * W, source=matcher))
 
-            fz_pf = fresh()
+            def stepped(tracker):
+                """One ``step`` call per frame (the path of template updates and of the adaptive rule)."""
+                def run():
+                    for t in range(1, T + 1):
+                        tracker.step({"visible": vis[t], "acoustic": aligned.frame(t)})
+                return run
 
-            def per_frame():
-                for t in range(1, T + 1):
-                    fz_pf.step({"visible": vis[t], "acoustic": aligned.frame(t)})
-
-            timing = time_call(per_frame, repeats=repeats, warmup=1, min_time=min_time)
-            results.append(record(SUITE, "FusionTracker-per-frame", impl, label, timing, T, "frames/s", params,
-                                  pixels=H * W, source=matcher))
-
-            fz_ad = fresh(fusion="adaptive", fps=FPS_VIDEO)
-
-            def adaptive():
-                for t in range(1, T + 1):
-                    fz_ad.step({"visible": vis[t], "acoustic": aligned.frame(t)})
-
-            timing = time_call(adaptive, repeats=repeats, warmup=1, min_time=min_time)
-            results.append(record(SUITE, "FusionTracker-adaptive", impl, label, timing, T, "frames/s", params,
-                                  pixels=H * W, source=matcher))
+            for kernel, opts in (("FusionTracker-per-frame", {}),
+                                 ("FusionTracker-adaptive", {"fusion": "adaptive", "fps": FPS_VIDEO})):
+                timing = time_call(stepped(fresh(**opts)), repeats=repeats, warmup=1, min_time=min_time)
+                results.append(record(SUITE, kernel, impl, label, timing, T, "frames/s", params,
+                                      pixels=H * W, source=matcher))
 
             for scale in (0.5, 0.25):
                 fz_sc = fresh(scale=scale)
@@ -168,13 +161,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
             results.append(record(SUITE, "FusionTracker-acoustic-scale-0.25", impl, label, timing, T, "frames/s",
                                   {**params, "acoustic_scale": 0.25}, pixels=H * W, source=matcher))
 
-            fz_sr = fresh(search_radius=32)
-
-            def searched():
-                for t in range(1, T + 1):
-                    fz_sr.step({"visible": vis[t], "acoustic": aligned.frame(t)})
-
-            timing = time_call(searched, repeats=repeats, warmup=1, min_time=min_time)
+            timing = time_call(stepped(fresh(search_radius=32)), repeats=repeats, warmup=1, min_time=min_time)
             results.append(record(SUITE, "FusionTracker-search-radius", impl, label, timing, T, "frames/s",
                                   {**params, "search_radius": 32}, pixels=H * W, source=matcher))
 

@@ -47,7 +47,7 @@ def _sequences(cfg, work):
 
 def exp_fusion_goals(cfg, out):
     """Adaptive fusion against the best single modality on every analogue and stress sequence."""
-    from vibrotrack.pipeline.fusion.evaluate import TRACKERS, evaluate_sequences, goals_table
+    from vibrotrack.pipeline.fusion.evaluate import TRACKERS, evaluate_sequences, goals_table, meets_goals
 
     work = Path(tempfile.mkdtemp(prefix="vibrotrack-goals-"))
     try:
@@ -56,9 +56,7 @@ def exp_fusion_goals(cfg, out):
         shutil.rmtree(work, ignore_errors=True)
     write_csv(out / "fusion_goals.csv", [{"sequence": r["name"], "tracker": t, "F": r[t]["F"], "RSPEV": r[t]["RSPEV"],
                                           "s_per_frame": r[t]["s_per_frame"]} for r in rows for t in TRACKERS])
-    met = [r for r in rows
-           if r["adaptive"]["F"] >= max(r["visible"]["F"], r["acoustic"]["F"]) - 0.02
-           and r["adaptive"]["RSPEV"] <= min(r["visible"]["RSPEV"], r["acoustic"]["RSPEV"]) + 2.0]
+    met = [r for r in rows if all(meets_goals(r))]
     speed = {t: float(np.median([r[t]["s_per_frame"] for r in rows])) for t in TRACKERS}
     md = ["Beyond the paper: is fusion ever worse than its best input? Each sequence is tracked by the video "
           "alone (`visible`, the paper's template tracker), the acoustic maps alone (`acoustic`), the paper's "

@@ -499,7 +499,7 @@ class AdaptiveFusion:
         if len(live) > 1:
             # two measurements of one target differ by a 2-D Gaussian of variance v_a + v_b per axis:
             # outside the gate they cannot both be the target
-            var = [self.mods[i].variance for i in range(len(self.mods))]
+            var = [m.variance for m in self.mods]
             worst = max(float(np.sum((pos[a] - pos[b]) ** 2)) / (var[a] + var[b]) for a in live for b in live)
             if worst > self.gate2:
                 keep = live[np.argmax(conf[live])]

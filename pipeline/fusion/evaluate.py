@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TRACKERS", "load_sequence", "track_sequence", "evaluate_sequences", "goals_table"]
+__all__ = ["TRACKERS", "load_sequence", "track_sequence", "evaluate_sequences", "meets_goals", "goals_table"]
 
 #: Trackers compared, in table order.
 TRACKERS = ("visible", "acoustic", "paper", "adaptive")
@@ -128,6 +128,14 @@ def evaluate_sequences(folders, n_frames=None, progress=None, matcher=None):
     return rows
 
 
+def meets_goals(row, f_margin=0.02, rspev_margin=2.0):
+    """``(F goal met, RSPEV goal met)`` of one row of :func:`evaluate_sequences`: adaptive's F >= the
+    best single modality's F - ``f_margin``, its RSPEV <= the best single modality's + ``rspev_margin``."""
+    best_f = max(row["visible"]["F"], row["acoustic"]["F"])
+    best_r = min(row["visible"]["RSPEV"], row["acoustic"]["RSPEV"])
+    return row["adaptive"]["F"] >= best_f - f_margin, row["adaptive"]["RSPEV"] <= best_r + rspev_margin
+
+
 def goals_table(rows, f_margin=0.02, rspev_margin=2.0):
     """Markdown table of the rows of :func:`evaluate_sequences` with the goals' verdicts.
 
@@ -137,10 +145,7 @@ def goals_table(rows, f_margin=0.02, rspev_margin=2.0):
     head = "| sequence | " + " | ".join(f"{t} F / RSPEV" for t in TRACKERS) + " | F goal | RSPEV goal |"
     lines = [head, "|" + "---|" * (len(TRACKERS) + 3)]
     for r in rows:
-        best_f = max(r["visible"]["F"], r["acoustic"]["F"])
-        best_r = min(r["visible"]["RSPEV"], r["acoustic"]["RSPEV"])
-        ok_f = r["adaptive"]["F"] >= best_f - f_margin
-        ok_r = r["adaptive"]["RSPEV"] <= best_r + rspev_margin
+        ok_f, ok_r = meets_goals(r, f_margin, rspev_margin)
         cells = " | ".join(f"{r[t]['F']:.2f} / {r[t]['RSPEV']:.1f}" for t in TRACKERS)
         lines.append(f"| {r['name']} | {cells} | {'met' if ok_f else 'MISSED'} | {'met' if ok_r else 'MISSED'} |")
     ana = [r for r in rows if r["analogue"]]
