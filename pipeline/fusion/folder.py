@@ -302,8 +302,8 @@ def _ground_truth(groundtruth, n, start):
 
 #: Options of the paper's fusion rule (and of ``vtm``, but ``feedback``) with their defaults; the
 #: adaptive rule has its own gate, search and template care.
-_PAPER_RULE_DEFAULTS = {"gate": True, "template_update": "fixed", "update_threshold": 0.8, "update_rate": 1.0,
-                        "feedback": False, "search_radius": None}
+_PAPER_RULE_DEFAULTS = {k: TRACK_PARAMETERS[k].default for k in ("gate", "template_update", "update_threshold",
+                                                                 "update_rate", "feedback", "search_radius")}
 
 
 def _check_rule_options(fusion, chosen, given):
@@ -511,14 +511,14 @@ def track_to_folder(visible, out, *, init, audio=None, vibration=(), vibration_f
     """
     from vibrotrack import kernels
     from vibrotrack.pipeline.fusion.run import track_streams
-    from vibrotrack.pipeline.fusion.trackers import check_box
+    from vibrotrack.pipeline.fusion.trackers import FUSION_RULES, check_box
     from vibrotrack.pipeline.io.outputs import OutputFolder
 
     init_box = box(init)
     chosen = _tracker_names(tracker, compare)
     _check_counts(frames, start, chunk)
-    if fusion not in ("adaptive", "paper"):
-        raise InputError(f"fusion must be adaptive or paper; got {fusion!r}")
+    if fusion not in FUSION_RULES:
+        raise InputError(f"fusion must be one of {', '.join(FUSION_RULES)}; got {fusion!r}")
     _check_rule_options(fusion, chosen, dict(gate=gate, template_update=template_update,
                                              update_threshold=update_threshold, update_rate=update_rate,
                                              feedback=feedback, search_radius=search_radius))
