@@ -12,7 +12,7 @@ the binary in its offline cache on disk, so the next process loads it in a fract
   (default the demo's 2000 fps and 110 Hz; the windows are compiled in, so give your recording's);
 * ``track``: the correlation matcher of ``vibrotrack track`` for gray and RGB frames, uint8 and
   float32, at one frame and template size (default 640x480 and 40x32; the transform sizes are
-  compiled in);
+  compiled in), over the whole frame and over the adaptive rule's search window;
 * ``acoustic``: the beamformer with ``vibrotrack acoustic``'s defaults, for every launch size a
   recording can end with.
 
@@ -60,7 +60,9 @@ def _vibration_label(what, loc, dtype):
 
 
 def _track_step(frame_size, template_size, channels, dtype):
-    """Track two frames of textured noise with the default template tracker."""
+    """Track two frames of textured noise with the default template tracker, and correlate the
+    adaptive rule's search window (its own transform size) once."""
+    from vibrotrack.pipeline.fusion.adaptive import AdaptiveParameters, search_window
     from vibrotrack.pipeline.fusion.trackers import TemplateTracker
 
     (W, H), (w, h) = frame_size, template_size
@@ -70,6 +72,8 @@ def _track_step(frame_size, template_size, channels, dtype):
     tracker = TemplateTracker(frames[0], ((W - w) // 2, (H - h) // 2, w, h))
     tracker.start(frames[0])
     tracker.step(frames[1])
+    sh, sw = tracker.surface_shape
+    tracker.match(frames[1], search_window((sh, sw), (h, w), sw / 2, sh / 2, AdaptiveParameters().search_boxes))
 
 
 def _acoustic_step():

@@ -33,7 +33,11 @@ the NCC surface of its template; level maps: the mean level in the box at every 
 lobe matches a lobe template, and the map's offset from the box, learnt at the first frame and
 while it agrees, is subtracted: a source below a face's centre, or a miscalibrated array);
 the one with the highest ``z * motion`` inside the gate is its measurement, with confidence
-``c_i`` = the product of the five terms. The weights are those of an inverse-variance mean scaled by
+``c_i`` = the product of the five terms. Only the search window around the prediction
+(:attr:`~AdaptiveParameters.search_boxes` boxes each side, which holds the gate) is correlated, and
+``z``'s mean and standard deviation are those of the window: a peak is judged against its
+neighbourhood, at a fraction of the whole frame's cost (at 640 x 480 with a 64 x 48 box, a 320 x 240
+crop). Where the gate outgrows the window, and to re-acquire a lost track, the whole frame is. The weights are those of an inverse-variance mean scaled by
 confidence, ``w_i = (c_i / v_i) / sum_j (c_j / v_j)``, where ``v_i`` is the modality's measurement
 scatter (pixels^2 per axis) learnt from its innovations while it agreed with the track: the squared
 distance to the motion prediction, less the prediction's own variance, halved (two axes). The
@@ -75,7 +79,7 @@ import numpy as np
 
 from vibrotrack.pipeline.fusion.motion import ConstantVelocity, chi2_gate
 
-__all__ = ["AdaptiveParameters", "AdaptiveFusion", "TERMS", "weight_terms", "surface_peaks"]
+__all__ = ["AdaptiveParameters", "AdaptiveFusion", "TERMS", "weight_terms", "surface_peaks", "search_window"]
 
 #: The confidence terms every adaptive :class:`~.trackers.ModalityStep` carries in ``terms``
 #: (their product is ``confidence``), in the order a weights figure lists them.
@@ -139,6 +143,13 @@ class AdaptiveParameters:
     min_measurement_std : float
         Floor on a modality's measurement scatter (pixels): positions are integers on the matching
         grid, refined to sub-pixel; below this they are not believed.
+    search_boxes : float
+        Half size, in box widths and heights, of the search window around the prediction: each
+        surface is computed for the top-left positions within ``+-search_boxes * (w, h)`` of it
+        (2: a window of 4 x 4 boxes; 0: always the whole frame). The window is the neighbourhood a
+        peak is compared with (the ``mean`` and ``std`` of ``z``), so it holds the gate with room
+        for rivals; where the gate reaches beyond it, and while the track is lost, the whole frame is
+        searched and each candidate is compared with a window of the same size around itself.
     """
 
     fps: float = 25.0
@@ -158,6 +169,7 @@ class AdaptiveParameters:
     anchor_weight: float = 0.5
     scale_step: float = 0.0
     min_measurement_std: float = 0.5
+    search_boxes: float = 2.0
 
     def __post_init__(self):
         positive = ("fps", "acceleration", "max_speed", "velocity_memory_s", "reacquire_after_s", "reference_memory_s", "reliability_memory_s",
@@ -175,6 +187,8 @@ class AdaptiveParameters:
                 raise ValueError(f"adaptive parameter {name} must be in [0, 1]; got {getattr(self, name)!r}")
         if int(self.candidates) != self.candidates or self.candidates < 1:
             raise ValueError(f"adaptive parameter candidates must be an integer >= 1; got {self.candidates!r}")
+        if self.search_boxes < 0:
+            raise ValueError(f"adaptive parameter search_boxes must be >= 0; got {self.search_boxes!r}")
         if not 0.0 <= self.scale_step < 0.5:
             raise ValueError(f"adaptive parameter scale_step must be in [0, 0.5); got {self.scale_step!r}")
         chi2_gate(self.gate_probability)
@@ -227,6 +241,36 @@ def surface_peaks(surface, k, rx, ry, first=None):
         else:
             rest[y, x] = -np.inf
     return out
+
+
+def search_window(surface_shape, template_hw, cx, cy, search_boxes):
+    """The search window ``(x0, y0, w, h)`` of top-left positions around ``(cx, cy)``.
+
+    Parameters
+    ----------
+    surface_shape : (sh, sw)
+        The whole correlation surface's shape (matching grid).
+    template_hw : (h, w)
+        The template's size on that grid.
+    cx, cy : float
+        The window's centre (a top-left position on the grid).
+    search_boxes : float
+        Half size in template widths and heights (0: the whole surface).
+
+    Returns
+    -------
+    (x0, y0, w, h) : tuple of int
+        ``+-ceil(search_boxes * (w, h))`` positions about the centre, shifted to lie inside the
+        surface: one size for every centre (the whole surface along an axis where it is smaller).
+    """
+    sh, sw = surface_shape
+    if search_boxes <= 0:
+        return (0, 0, sw, sh)
+    rx, ry = int(math.ceil(search_boxes * template_hw[1])), int(math.ceil(search_boxes * template_hw[0]))
+    ww, wh = min(2 * rx + 1, sw), min(2 * ry + 1, sh)
+    x0 = int(min(max(round(cx) - rx, 0), sw - ww))
+    y0 = int(min(max(round(cy) - ry, 0), sh - wh))
+    return (x0, y0, ww, wh)
 
 
 def _half_width(surface, x, y, floor):
@@ -316,39 +360,84 @@ class AdaptiveFusion:
             return None
         return 10.0 * math.log10(max(float(box_mean), 1e-30) / med)
 
-    def _surface(self, m, frame):
-        """``(work, surface, first peak (x, y, value), mean, std, grid scale, half window (rx, ry))``.
+    def _window(self, m, cx, cy):
+        """The search window of modality ``m`` around its surface position ``(cx, cy)``."""
+        tr = m.tracker
+        return search_window(tr.surface_shape, (tr.h, tr.w), cx, cy, self.params.search_boxes)
+
+    def _surface(self, m, frame, window=None):
+        """``(work, surface, first peak (x, y, value), offset (x0, y0), mean, std, grid scale, half
+        window (rx, ry))`` over ``window`` (see :meth:`_window`; None: the whole surface).
 
         Appearance modalities: the NCC surface of the template. Level maps: the mean level in the
         box at every top-left position (on the tracker's matching grid): an acoustic lobe's identity
-        is where its power is, not its shape, which any lobe matches.
+        is where its power is, not its shape, which any lobe matches. ``work`` is the whole frame on
+        the matching grid; ``first`` is in the returned surface's coordinates.
         """
         tr = m.tracker
+        rx, ry = max(int(math.ceil(tr.w / 2)), 1), max(int(math.ceil(tr.h / 2)), 1)
         if m.level:
             import cv2
 
             # on the tracker's matching grid (resized by its scale), with its box size there
             a = tr._check(frame)
             a = np.ascontiguousarray(a if a.ndim == 2 else a.mean(axis=2), dtype=np.float32)
-            H, W = a.shape
-            surface = cv2.boxFilter(a, -1, (tr.w, tr.h), anchor=(0, 0), normalize=True,
-                                    borderType=cv2.BORDER_REPLICATE)[:H - tr.h + 1, :W - tr.w + 1]
+            sh, sw = tr.surface_shape
+            x0, y0, ww, wh = window if window is not None else (0, 0, sw, sh)
+            # the box mean at top-left (x, y) reads a[y:y + h, x:x + w] (anchor 0): inside the crop
+            crop = a[y0:y0 + wh + tr.h - 1, x0:x0 + ww + tr.w - 1]
+            surface = cv2.boxFilter(crop, -1, (tr.w, tr.h), anchor=(0, 0), normalize=True,
+                                    borderType=cv2.BORDER_REPLICATE)[:wh, :ww]
             i = int(np.argmax(surface))
             y, x = divmod(i, surface.shape[1])
             first = (x, y, float(surface[y, x]))
-            rx, ry = max(int(math.ceil(tr.w / 2)), 1), max(int(math.ceil(tr.h / 2)), 1)
-            return a, surface, first, float(surface.mean()), float(surface.std()), tr.scale, (rx, ry)
-        work, surface, st = tr.match(frame)
-        rx, ry = max(int(math.ceil(tr.w / 2)), 1), max(int(math.ceil(tr.h / 2)), 1)
-        return work, surface, (st.x, st.y, st.max), float(st.mean), float(st.std), tr.scale, (rx, ry)
+            return a, surface, first, (x0, y0), float(surface.mean()), float(surface.std()), tr.scale, (rx, ry)
+        work, surface, st, offset = tr.match(frame, window)
+        return work, surface, (st.x, st.y, st.max), offset, float(st.mean), float(st.std), tr.scale, (rx, ry)
+
+    @staticmethod
+    def _window_stats(surface, offset, window):
+        """``mean, std`` of the part of ``surface`` (at ``offset``) under ``window``."""
+        x0, y0, ww, wh = window
+        ox, oy = offset
+        part = surface[y0 - oy:y0 - oy + wh, x0 - ox:x0 - ox + ww]
+        return float(part.mean()), float(part.std())
+
+    def _gate_window(self, m, lost):
+        """The window to compute this frame's surface over: the search window around the prediction
+        when it holds the innovation gate, else None (the whole surface); and that search window."""
+        tr = m.tracker
+        s = tr.scale
+        centre = (self.motion.position + m.bias) * s  # where this modality's surface peaks for the prediction
+        win = self._window(m, *centre)
+        if lost:
+            return None, win
+        sh, sw = tr.surface_shape
+        cov = self.motion.position_cov
+        ext = np.sqrt(self.gate2 * (np.diag(cov) + m.variance)) * s  # the gate's half extent per axis
+        x0, y0, ww, wh = win
+        inside_x = (x0 == 0 or centre[0] - ext[0] >= x0) and (x0 + ww == sw or centre[0] + ext[0] <= x0 + ww - 1)
+        inside_y = (y0 == 0 or centre[1] - ext[1] >= y0) and (y0 + wh == sh or centre[1] + ext[1] <= y0 + wh - 1)
+        return (win if inside_x and inside_y else None), win
 
     def _measure(self, m, frame, lost):
         """One modality's candidates -> its measurement and confidence terms."""
         p = self.params
-        work, surface, first, mean, std, s, (rx, ry) = self._surface(m, frame)
+        region, win = self._gate_window(m, lost)
+        work, surface, first, (ox, oy), mean, std, s, (rx, ry) = self._surface(m, frame, region)
         peaks = surface_peaks(surface, p.candidates, rx, ry, first=first)
-        pos = np.array([_subpixel(surface, px, py) for px, py, _ in peaks], np.float64) / s - m.bias
-        zs = np.array([(v - mean) / std if std > 0 else 0.0 for _, _, v in peaks])
+        pos = (np.array([_subpixel(surface, px, py) for px, py, _ in peaks], np.float64) + (ox, oy)) / s - m.bias
+        if region is None and (win[2], win[3]) != surface.shape[::-1]:
+            # the whole surface: each candidate is compared with a search window's worth of it, around
+            # the prediction (tracking) or around itself (re-acquisition)
+            if lost:
+                wins = [self._window(m, px + ox, py + oy) for px, py, _ in peaks]
+            else:
+                wins = [win] * len(peaks)
+            ms = [self._window_stats(surface, (ox, oy), w) for w in wins]
+        else:
+            ms = [(mean, std)] * len(peaks)
+        zs = np.array([(v - mu) / sd if sd > 0 else 0.0 for (_, _, v), (mu, sd) in zip(peaks, ms)])
         d2 = self.motion.mahalanobis2(pos, m.variance)
         g = np.exp(-0.5 * np.minimum(d2, 50.0))
         if lost:  # the whole surface; the prior only breaks ties, and every distinct rival counts
@@ -361,7 +450,7 @@ class AdaptiveFusion:
             g_rival = g
         c = int(np.argmax(merit))
         terms = dict.fromkeys(TERMS, 0.0)
-        info = {"x": float(pos[c, 0]), "y": float(pos[c, 1]), "score": float(peaks[c][2]), "std": std,
+        info = {"x": float(pos[c, 0]), "y": float(pos[c, 1]), "score": float(peaks[c][2]), "std": ms[c][1],
                 "peak": (float(pos[0, 0]), float(pos[0, 1]), float(peaks[0][2])), "z": float(zs[c]),
                 "innovation": float(d2[c]), "snr_db": float("nan"), "measured": bool(merit[c] > 0)}
         if not info["measured"]:
@@ -448,7 +537,7 @@ class AdaptiveFusion:
         x0, y0 = self.motion.position
         out = []
         for m, f in zip(self.mods, frames):
-            work, surface, first, mean, std, s, (rx, ry) = self._surface(m, f)
+            work, surface, first, _, mean, std, s, (rx, ry) = self._surface(m, f)
             bx, by = int(round(x0 * s)), int(round(y0 * s))
             snr = None
             if m.level:
@@ -462,10 +551,14 @@ class AdaptiveFusion:
                     bx, by = q[0], q[1]
                 snr = self._level_contrast(work, surface[by, bx])
             v = float(surface[by, bx])
-            m.z_ref = (v - mean) / std if std > 0 else 0.0
-            # prior scatter of this modality's positions: a quarter of its peak's half width, squared
-            # (a sharp NCC peak locates to a pixel, a broad acoustic lobe to a fraction of its width)
+            # prior scatter of this modality's positions: a quarter of its peak's half width (halfway
+            # down to the whole surface's mean), squared: a sharp NCC peak locates to a pixel, a broad
+            # acoustic lobe to a fraction of its width
             hw = _half_width(surface, bx, by, mean) / s
+            win = self._window(m, bx, by)
+            if (win[2], win[3]) != surface.shape[::-1]:  # z: compared with the search window around it
+                mean, std = self._window_stats(surface, (0, 0), win)
+            m.z_ref = (v - mean) / std if std > 0 else 0.0
             m.variance = max((0.25 * hw) ** 2, self.params.min_measurement_std ** 2)
             m.snr_ref = snr
             terms = dict.fromkeys(TERMS, 1.0)

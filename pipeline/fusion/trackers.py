@@ -289,8 +289,17 @@ class TemplateTracker:
         self._matcher_cls = matcher or _default_matcher()
         self.template = frame[self.y:self.y + self.h, self.x:self.x + self.w].copy()
         self._matcher = self._matcher_cls(self.template, self.work_shape)
+        self._window_matchers = {}  # crop shape -> matcher (see match)
+        self._stale = set()  # matchers (None: the whole frame's; crop shapes) not given the current template
         self.frames_seen = 0
         self.last_surface = None
+
+    def _whole_matcher(self):
+        """The whole frame's matcher, given the current template."""
+        if None in self._stale:
+            self._matcher.set_template(self.template)
+            self._stale.discard(None)
+        return self._matcher
 
     def _resize(self, frame):
         import cv2
@@ -342,7 +351,7 @@ class TemplateTracker:
     def start(self, frame):
         """Frame-0 record: the initial position, with the score and spread measured there."""
         frame = self._check(frame)
-        surface, st = self._matcher.stats(frame)
+        surface, st = self._whole_matcher().stats(frame)
         self.last_surface = surface
         self.frames_seen = 1
         return self._report(self.x, self.y, surface[self.y, self.x], st.std, int(st.x), int(st.y), st.max, False)
@@ -363,9 +372,10 @@ class TemplateTracker:
         """Match with ``template`` (same shape and dtype as the current one) from the next frame on."""
         self.template = np.ascontiguousarray(template)
         if hasattr(self._matcher, "set_template"):  # keeps the matcher's work buffers
-            self._matcher.set_template(self.template)
+            self._stale = {None, *self._window_matchers}  # each is given the template when next used
         else:
             self._matcher = self._matcher_cls(self.template, self.work_shape)
+            self._window_matchers = {}
 
     def _maybe_update(self, frame, step):
         if self.update == "fixed":
@@ -381,25 +391,51 @@ class TemplateTracker:
                 np.round(mix).astype(self.template.dtype)
         self.replace_template(new)
 
-    def match(self, frame):
-        """The whole correlation surface of one frame, without the gate or any state change but
-        ``last_surface``.
+    def match(self, frame, window=None):
+        """The correlation surface of one frame (whole, or over a window of top-left positions),
+        without the gate or any state change but ``last_surface``.
+
+        Parameters
+        ----------
+        frame : ndarray
+            One frame of this modality (input grid).
+        window : (x0, y0, w, h), optional
+            Top-left positions ``x0 <= x < x0 + w``, ``y0 <= y < y0 + h`` on the matching grid, inside
+            :attr:`surface_shape`. Only the frame's part under them is correlated (the values are those
+            of the whole surface there, to float32 rounding); matchers for a window shape are kept for
+            the next frames.
 
         Returns
         -------
-        (work, surface, SurfaceStats)
-            The frame as matched (resized at ``scale != 1``), the surface ``(sh, sw)`` on the
-            matching grid, and its statistics (``max``, ``x``, ``y``, ``mean``, ``std``).
+        (work, surface, SurfaceStats, (x0, y0))
+            The frame as matched (resized at ``scale != 1``), the surface ``(h, w)`` (whole: ``(sh,
+            sw)``) on the matching grid, its statistics (``max``, ``x``, ``y`` in the returned
+            surface, ``mean``, ``std``) and the surface's offset on the matching grid.
         """
         work = self._check(frame)
-        surface, st = self._matcher.stats(work)
+        sh, sw = self.surface_shape
+        if window is None or (window[2], window[3]) == (sw, sh):
+            surface, st = self._whole_matcher().stats(work)
+            self.last_surface = surface
+            return work, surface, st, (0, 0)
+        x0, y0, ww, wh = (int(v) for v in window)
+        if not (0 <= x0 and 0 <= y0 and ww >= 1 and wh >= 1 and x0 + ww <= sw and y0 + wh <= sh):
+            raise ValueError(f"window {window} leaves the {sw}x{sh} surface of {self.name}")
+        crop = np.ascontiguousarray(work[y0:y0 + wh + self.h - 1, x0:x0 + ww + self.w - 1])
+        matcher = self._window_matchers.get(crop.shape)
+        if matcher is None:
+            matcher = self._window_matchers[crop.shape] = self._matcher_cls(self.template, crop.shape)
+        elif crop.shape in self._stale:
+            matcher.set_template(self.template)
+        self._stale.discard(crop.shape)
+        surface, st = matcher.stats(crop)
         self.last_surface = surface
-        return work, surface, st
+        return work, surface, st, (x0, y0)
 
     def step(self, frame):
         """Track one frame; returns its :class:`ModalityStep`."""
         frame = self._check(frame)
-        surface, st = self._matcher.stats(frame, region=self._region())
+        surface, st = self._whole_matcher().stats(frame, region=self._region())
         self.last_surface = surface
         step = self._decide(surface, st.x, st.y, st.max, st.std)
         self._maybe_update(frame, step)
@@ -421,7 +457,7 @@ class TemplateTracker:
         frames = np.asarray(frames)
         if frames.shape[1:] != self.frame_shape or frames.dtype != self.template.dtype or self.scale != 1.0:
             frames = np.stack([self._check(f) for f in frames])
-        surfaces, st = self._matcher.stats(np.ascontiguousarray(frames))
+        surfaces, st = self._whole_matcher().stats(np.ascontiguousarray(frames))
         out = []
         for t in range(surfaces.shape[0]):
             out.append(self._decide(surfaces[t], st.x[t], st.y[t], st.max[t], st.std[t]))

@@ -174,6 +174,47 @@ def test_lost_track_is_reacquired_elsewhere():
     assert _err(boxes, truth)[-5:].max() <= 1.5, modes
 
 
+
+def test_window_of_the_surface_equals_that_part_of_the_whole_surface():
+    from vibrotrack.pipeline.fusion.trackers import TemplateTracker
+
+    streams, truth = _streams(T=3)
+    for matcher in (None, MATCHER):  # the Taichi kernel and its OpenCV twin
+        tr = TemplateTracker(streams["visible"][0], truth[0], matcher=matcher, gate=False)
+        _, whole, _, off = tr.match(streams["visible"][1])
+        assert off == (0, 0) and whole.shape == tr.surface_shape
+        win = (5, 7, 30, 21)
+        _, part, st, off = tr.match(streams["visible"][1], win)
+        assert off == (5, 7) and part.shape == (21, 30)
+        np.testing.assert_allclose(part, whole[7:28, 5:35], atol=2e-5)
+        assert part[st.y, st.x] == part.max()
+        # a new template reaches the window's matcher too
+        tr.replace_template(streams["visible"][1][0:BH, 0:BW].copy())
+        _, whole, _, _ = tr.match(streams["visible"][1])
+        _, part, _, _ = tr.match(streams["visible"][1], win)
+        np.testing.assert_allclose(part, whole[7:28, 5:35], atol=2e-5)
+        with pytest.raises(ValueError, match="leaves the"):
+            tr.match(streams["visible"][1], (60, 0, 30, 10))
+
+
+def test_search_window_is_used_while_tracking_and_agrees_with_the_whole_frame():
+    streams, truth = _streams(T=16)
+    fz = _adaptive(streams, truth)
+    steps = [fz.start({k: v[0] for k, v in streams.items()})]
+    shapes = []
+    for t in range(1, 16):
+        steps.append(fz.step({k: v[t] for k, v in streams.items()}))
+        shapes.append(fz.trackers[0].last_surface.shape)
+    # +-2 boxes of 10 x 8 around the prediction: 41 x 33 top-left positions of the 71 x 53 surface
+    assert shapes.count((33, 41)) >= 12, shapes
+    boxes = np.stack([s.box for s in steps])
+    _, whole = _run(_adaptive(streams, truth, adaptive={"search_boxes": 0}), streams)
+    assert _err(boxes, truth).max() <= 1.5 and _err(whole, truth).max() <= 1.5
+    np.testing.assert_allclose(boxes, whole, atol=0.5)
+    with pytest.raises(ValueError, match="search_boxes"):
+        AdaptiveParameters(search_boxes=-1)
+
+
 def test_template_stays_blended_with_the_anchor():
     streams, truth = _streams(T=14)
     fz = _adaptive(streams, truth, adaptive={"template_rate": 1.0, "anchor_weight": 0.5, "scale_step": 0})
