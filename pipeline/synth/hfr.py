@@ -127,7 +127,7 @@ def _path_positions(path, center, times):
     raise TypeError(f"path must be None, a dict, an array (T, 2) or a callable; got {type(path).__name__}")
 
 
-def _fan_coverage(fan, centers, angles, box, ss, scale_tilt=True):
+def _fan_coverage(fan, centers, angles, box, ss):
     """Blade and hub coverage of one fan inside ``box`` for a batch of sample instants.
 
     Parameters
@@ -144,32 +144,62 @@ def _fan_coverage(fan, centers, angles, box, ss, scale_tilt=True):
     Returns
     -------
     blade, hub : ndarray (B, y1 - y0, x1 - x0), float32 in [0, 1]
+        The fraction of the ``S * ss * ss`` samples of each pixel that the blades / the hub cover.
+
+    Notes
+    -----
+    A fan whose centre is the same at every instant has one sample geometry (radius and angle of
+    each sample, ``(1, 1, ss * h, ss * w)``) that every instant shares; a moving fan has one per
+    instant. The per-axis terms of the rotation into the fan's plane are formed on the small
+    ``(B, S, 1, ss * w)`` and ``(B, S, ss * h, 1)`` arrays before they broadcast to the samples.
     """
     x0, y0, x1, y1 = box
+    B, S = angles.shape
     off = (np.arange(ss) + 0.5) / ss - 0.5
     xs = (np.arange(x0, x1)[:, None] + off[None]).reshape(-1)
     ys = (np.arange(y0, y1)[:, None] + off[None]).reshape(-1)
-    B, S = angles.shape
+    if (centers == centers[:1, :1]).all():
+        centers = centers[:1, :1]
     dx = xs[None, None, None, :] - centers[:, :, 0, None, None]
     dy = ys[None, None, :, None] - centers[:, :, 1, None, None]
     psi = math.radians(fan.axis_deg)
     u = dx * math.cos(psi) + dy * math.sin(psi)
     v = -dx * math.sin(psi) + dy * math.cos(psi)
-    v = v / max(math.cos(math.radians(fan.tilt_deg)), 0.03)
+    v /= max(math.cos(math.radians(fan.tilt_deg)), 0.03)
     r = np.hypot(u, v)
-    phi = np.arctan2(v, u)
+    phi = np.arctan2(v, u, out=u)
     R = fan.radius
-    inside = r <= R
     hub = r <= fan.hub * R
-    pos = (phi - angles[:, :, None, None]) * (fan.blades / (2 * np.pi))
-    blade = inside & ~hub & ((pos - np.floor(pos)) < fan.blade_duty)
-    Hs, Ws = len(ys), len(xs)
+    annulus = r <= R
+    annulus &= ~hub
+    # blade phase: the fractional part of (phi - angle) in blade periods below the duty cycle
+    pos = phi - angles[:, :, None, None]
+    pos *= fan.blades / (2 * np.pi)
+    frac = pos - np.floor(pos)
+    blade = np.less(frac, fan.blade_duty, out=np.empty(frac.shape, dtype=bool))
+    blade &= annulus
+    return _pool(blade, B, ss), _pool(hub, B, ss)
 
-    def pool(m):
-        m = m.reshape(B, S, Hs // ss, ss, Ws // ss, ss).astype(np.float32)
-        return m.mean(axis=(1, 3, 5))
 
-    return pool(blade), pool(hub)
+def _pool(mask, B, ss):
+    """Fraction of the ``S * ss * ss`` true samples per pixel of ``mask`` (b, S, ss * h, ss * w), b in {1, B}.
+
+    The samples are counted in integers (exact in any order) and the count divided once in float32:
+    the mean of the samples taken as float32 0 / 1 values.
+    """
+    _, S, Hs, Ws = mask.shape
+    n = S * ss * ss
+    count_type = np.uint8 if n < 256 else np.uint32
+    m = mask.view(np.uint8)
+    rows = m[:, :, 0::ss].astype(count_type)
+    for i in range(1, ss):
+        rows += m[:, :, i::ss]
+    cells = rows[..., 0::ss].copy()
+    for j in range(1, ss):
+        cells += rows[..., j::ss]
+    count = cells.sum(axis=1, dtype=count_type)
+    frac = count.astype(np.float32) / np.float32(n)
+    return np.broadcast_to(frac, (B,) + frac.shape[1:])
 
 
 def _fan_box(fan, centers, H, W):
@@ -255,14 +285,22 @@ def _background_offsets(motion, times):
 
 
 # --------------------------------------------------------------------------- imaging
-def _finish(scene, brightness, blur_sigma, noise, rng):
-    """Brightness, defocus, noise and 8-bit quantisation of a batch (B, H, W)."""
-    x = scene * brightness
+def _finish(scene, brightness, blur_sigma, noise, rng, out):
+    """Brightness, defocus, noise and 8-bit quantisation of a batch ``scene`` (B, H, W) into ``out``.
+
+    ``scene`` (float64) is overwritten on the way.
+    """
+    x = scene
+    x *= brightness
     if blur_sigma and blur_sigma > 0:
         x = ndi.gaussian_filter(x, sigma=(0, blur_sigma, blur_sigma), mode="nearest")
     if noise and noise > 0:
-        x = x + rng.standard_normal(x.shape) * noise
-    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
+        n = rng.standard_normal(x.shape)
+        n *= noise
+        x += n
+    np.rint(x, out=x)
+    np.clip(x, 0, 255, out=x)
+    np.copyto(out, x, casting="unsafe")
 
 
 def _times(fps, duration, n_frames):
@@ -403,7 +441,7 @@ def render_fan_scene(size=(128, 128), fps=2000.0, duration=0.3, *, n_frames=None
             sl = (slice(None), slice(box[1], box[3]), slice(box[0], box[2]))
             region = scene[sl]
             scene[sl] = region * (1 - blade - hub) + f.blade_level * blade + f.hub_level * hub
-        frames[b0:b1] = _finish(scene, brightness, blur_sigma, noise, noise_rng)
+        _finish(scene, brightness, blur_sigma, noise, noise_rng, frames[b0:b1])
     fan_truth = []
     for f, c in zip(fans_s, centres):
         mid = c[:, S // 2] if S % 2 else c.mean(axis=1)
@@ -636,7 +674,7 @@ def render_multicopter_scene(size=(192, 192), fps=1000.0, duration=0.5, *, n_fra
             blade, hub = _fan_coverage(p, c, a, box, max(int(supersample), 1))
             sl = (slice(None), slice(box[1], box[3]), slice(box[0], box[2]))
             scene[sl] = scene[sl] * (1 - blade - hub) + p.blade_level * blade + p.hub_level * hub
-        frames[b0:b1] = _finish(scene, brightness, blur_sigma, noise, noise_rng)
+        _finish(scene, brightness, blur_sigma, noise, noise_rng, frames[b0:b1])
     cx = bpx.reshape(T, S).mean(axis=1)
     cy = bpy.reshape(T, S).mean(axis=1)
     hubs = np.stack([np.stack([cx + ox, cy + oy], axis=-1) for ox, oy in offsets], axis=1)
