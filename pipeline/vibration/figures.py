@@ -18,11 +18,12 @@ import os
 
 import numpy as np
 
-__all__ = ["panel_layout", "panel_grid", "frame_label", "timeseries", "trajectory", "trajectory_figsize",
+__all__ = ["pyplot", "panel_layout", "panel_grid", "frame_label", "timeseries", "trajectory", "trajectory_figsize",
            "OverlayVideo", "write_figures"]
 
 
-def _plt():
+def pyplot():
+    """``matplotlib.pyplot`` on the Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -40,6 +41,8 @@ _SQUARE_ISH = (1 / 3, 3.0)
 _PAGE = (11.0, 13.0)
 #: The longest side of one panel, inches.
 _PANEL_MAX = 6.0
+#: PNG writing: zlib's fastest level (the figures' pixels are the same; the files are larger).
+_PNG = {"compress_level": 1}
 
 
 def panel_layout(frame_shape, n_frames):
@@ -119,7 +122,7 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
     0..1.2 (the paper's ratios stay near 0.7–1.1). The panels are laid out by
     :func:`panel_layout` from the frames' aspect ratio; each map has one colour bar.
     """
-    plt = _plt()
+    plt = pyplot()
     frames = sorted(maps)
     if not frames:
         raise ValueError("panel_grid needs at least one frame's maps")
@@ -157,6 +160,9 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
                 ax.set_xlabel(when, fontsize=7, rotation=90)
                 if j == 0:
                     ax.set_title(label, fontsize=9, loc="left")
+            # an axis with neither ticks nor a label draws nothing: hidden, the layout skips measuring it
+            for axis in (ax.xaxis, ax.yaxis):
+                axis.set_visible(bool(axis.label.get_text()))
         # one colour bar per map keeps the frames comparable
         if lay["orientation"] == "rows":
             fig.colorbar(im, ax=block, shrink=0.9, pad=0.01, **({} if lay["square_ish"] else {"aspect": 8}))
@@ -164,14 +170,14 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
             fig.colorbar(im, ax=block, location="bottom", shrink=0.9, pad=0.01)
     if title:
         fig.suptitle(title)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, pil_kwargs=_PNG)
     plt.close(fig)
     return path
 
 
 def timeseries(table, path, truth=None, title=None):
     """x and y of the centroid and the number of vibration pixels against time."""
-    plt = _plt()
+    plt = pyplot()
     t = table["time_s"]
     fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
     for ax, key, label in ((axes[0], "cx", "x [pixel]"), (axes[1], "cy", "y [pixel]")):
@@ -188,7 +194,7 @@ def timeseries(table, path, truth=None, title=None):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, pil_kwargs=_PNG)
     plt.close(fig)
     return path
 
@@ -204,7 +210,7 @@ def trajectory_figsize(frame_shape, side=6.0):
 
 def trajectory(table, first_frame, path, truth=None, title=None):
     """The xy trajectory of the centroid over the first input frame."""
-    plt = _plt()
+    plt = pyplot()
     H, W = first_frame.shape[:2]
     fig, ax = plt.subplots(figsize=trajectory_figsize((H, W)))
     ax.imshow(first_frame, cmap="gray", interpolation="nearest")
@@ -222,13 +228,18 @@ def trajectory(table, first_frame, path, truth=None, title=None):
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, pil_kwargs=_PNG)
     plt.close(fig)
     return path
 
 
 class OverlayVideo:
     """Video of the input with the detections drawn on it (box in green, centroid cross in red).
+
+    The frames of a :meth:`write` call are drawn and encoded on a worker thread (OpenCV releases
+    the interpreter meanwhile) while the caller goes on; the next :meth:`write` first waits for the
+    previous batch, so at most one batch is in flight. :meth:`close` waits for the last one and
+    raises what the worker raised.
 
     Parameters
     ----------
@@ -254,6 +265,8 @@ class OverlayVideo:
         if not self._w.isOpened():
             raise OSError(f"{path}: OpenCV cannot write this video ({codec})")
         self.frames = 0
+        self._worker = None
+        self._pending = None
 
     def _to8(self, frames):
         f = np.asarray(frames)
@@ -264,14 +277,34 @@ class OverlayVideo:
         return np.clip(np.rint(f), 0, 255).astype(np.uint8)
 
     def write(self, table, frames):
+        """Queue ``frames`` (n, H, W) gray or (n, H, W, 3) RGB with their ``table`` rows (n)."""
+        from concurrent.futures import ThreadPoolExecutor
+
+        f8 = self._to8(frames)
+        if np.may_share_memory(f8, frames):
+            f8 = f8.copy()  # the caller may reuse its buffer
+        rows = {k: np.array(table[k][:len(f8)]) for k in ("valid", "count", "x0", "y0", "x1", "y1", "cx", "cy",
+                                                           "frame", "time_s")}
+        self._wait()
+        if self._worker is None:
+            self._worker = ThreadPoolExecutor(1, thread_name_prefix="overlay-video")
+        self._pending = self._worker.submit(self._encode, rows, f8)
+
+    def _wait(self):
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def _encode(self, table, f8):
         cv2 = self.cv2
         s = self.scale
-        f8 = self._to8(frames)
+        H, W = f8.shape[1:3]
+        bgr = np.empty((H * s, W * s, 3), dtype=np.uint8)
+        # pixel repetition: each input pixel fills an s x s block (of all three channels, for gray)
+        blocks = bgr.reshape(H, s, W, s, 3)
         for i in range(f8.shape[0]):
             img = f8[i]
-            if s > 1:
-                img = np.repeat(np.repeat(img, s, axis=0), s, axis=1)
-            bgr = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_GRAY2BGR) if img.ndim == 2 else img[..., ::-1].copy()
+            blocks[...] = img[:, None, :, None, None] if img.ndim == 2 else img[:, None, :, None, ::-1]
             if table["valid"][i] and table["count"][i] > 0:
                 x0, y0, x1, y1 = (int(table[k][i]) for k in ("x0", "y0", "x1", "y1"))
                 cv2.rectangle(bgr, (x0 * s, y0 * s), ((x1 + 1) * s - 1, (y1 + 1) * s - 1), (0, 255, 0), 1)
@@ -287,9 +320,16 @@ class OverlayVideo:
         self.write(table, frames)
 
     def close(self):
-        if self._w is not None:
-            self._w.release()
-            self._w = None
+        """Wait for the frames in flight and finish the file."""
+        try:
+            self._wait()
+        finally:
+            if self._worker is not None:
+                self._worker.shutdown(wait=True)
+                self._worker = None
+            if self._w is not None:
+                self._w.release()
+                self._w = None
 
     def __enter__(self):
         return self

@@ -410,33 +410,35 @@ def _locate(src, loc, folder, *, chunk, maps, video, video_fps, figures, progres
     t_start = first.t_start
     broke = None
     try:
-        result = loc.run(src, chunk=chunk, maps=maps, progress=progress, on_chunk=on_chunk)
-    except SourceBroke as exc:
-        broke = exc
-        result = exc.result
-    finally:
-        track.close()
+        try:
+            result = loc.run(src, chunk=chunk, maps=maps, progress=progress, on_chunk=on_chunk)
+        except SourceBroke as exc:
+            broke = exc
+            result = exc.result
+        finally:
+            track.close()
+        summary = {"input": src.describe(), "parameters": {**loc.parameters(), "chunk": chunk}, "outputs": paths,
+                   **_run_summary(result, loc, broke, time.perf_counter() - t_start, first)}
         if overlay is not None:
-            overlay.close()
-    summary = {"input": src.describe(), "parameters": {**loc.parameters(), "chunk": chunk}, "outputs": paths,
-               **_run_summary(result, loc, broke, time.perf_counter() - t_start, first)}
-    if overlay is not None:
-        paths["video"] = folder.final("overlay.mp4")
-    if broke is None and result.n_frames and summary["frames_valid"] == 0:
-        # the windows never filled: every row of track.csv is a warm-up row
-        summary["warning"] = (f"the clip has {result.n_frames} frames, fewer than the {loc.warmup_frames()} "
-                              f"frames of warm-up these parameters need (filter settling + n0 + nf - 1): "
-                              f"no frame could be evaluated; record longer or shorten dtf / widen the band")
-        warnings.warn(summary["warning"], stacklevel=3)
-    if hints and hints[0]:
-        summary["dtype_hint"] = hints[0]
-        warnings.warn(hints[0], stacklevel=3)
-    if figures and broke is None:
-        from vibrotrack.pipeline.vibration.figures import write_figures
+            paths["video"] = folder.final("overlay.mp4")
+        if broke is None and result.n_frames and summary["frames_valid"] == 0:
+            # the windows never filled: every row of track.csv is a warm-up row
+            summary["warning"] = (f"the clip has {result.n_frames} frames, fewer than the {loc.warmup_frames()} "
+                                  f"frames of warm-up these parameters need (filter settling + n0 + nf - 1): "
+                                  f"no frame could be evaluated; record longer or shorten dtf / widen the band")
+            warnings.warn(summary["warning"], stacklevel=3)
+        if hints and hints[0]:
+            summary["dtype_hint"] = hints[0]
+            warnings.warn(hints[0], stacklevel=3)
+        if figures and broke is None:
+            from vibrotrack.pipeline.vibration.figures import write_figures
 
-        written = write_figures(result, folder.staging, loc.fps, truth=truth, title=title)
-        paths["figures"] = [folder.final(os.path.basename(p)) for p in written]
-        if result.maps_missing:
-            summary["maps_missing"] = result.maps_missing
+            written = write_figures(result, folder.staging, loc.fps, truth=truth, title=title)
+            paths["figures"] = [folder.final(os.path.basename(p)) for p in written]
+            if result.maps_missing:
+                summary["maps_missing"] = result.maps_missing
+    finally:
+        if overlay is not None:
+            overlay.close()  # the video's last frames are encoded while the figures are drawn
     write_summary(folder.path("summary.json"), summary)
     return LocateResult(folder.out, {**paths, "summary": folder.final("summary.json")}, summary, result)
