@@ -9,10 +9,8 @@ is to the truth.
 
 from __future__ import annotations
 
-import importlib
 import json
 import os
-import threading
 import time
 from dataclasses import dataclass
 
@@ -28,8 +26,6 @@ DEMO_FPS = 2000.0
 DEMO_LOCATE = {"f0": 110.0, "half_width": 10.0, "t0": 0.009, "dtf": 0.036, "theta1": 30.0, "theta2": 0.5}
 #: The scene files :func:`demo_to_folder` writes beside the localisation's.
 DEMO_SCENE_FILES = ("scene.npy", "scene.csv", "scene.json")
-#: Modules the localisation, its video and its figures import after the scene is rendered.
-_LATER_MODULES = ("scipy.signal", "cv2", "vibrotrack.pipeline.io.sources", "vibrotrack.pipeline.vibration.localizer")
 
 
 @dataclass
@@ -71,26 +67,6 @@ def _frames_on(tab, det, centers):
     return n
 
 
-def _import_in_background():
-    """Import :data:`_LATER_MODULES` and pyplot on a worker thread, started before the scene renders.
-
-    The rendering spends its time in NumPy, which leaves the interpreter free for the imports; an
-    import that fails here is left to fail where the module is used.
-    """
-
-    def load():
-        try:
-            for name in _LATER_MODULES:
-                importlib.import_module(name)
-            importlib.import_module("vibrotrack.pipeline.vibration.figures").pyplot()
-        except Exception:  # noqa: BLE001 - reported by the import where the module is used
-            pass
-
-    thread = threading.Thread(target=load, name="vibrotrack-demo-imports", daemon=True)
-    thread.start()
-    return thread
-
-
 def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, arch=None):
     """Render the demo scene, locate the fan and write everything to ``out``.
 
@@ -122,7 +98,6 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
         raise InputError(f"duration must be > 0.1 s (the windows need ~0.06 s to fill); got {duration}")
     out = os.fspath(out)
     kernels.init(arch)
-    imports = _import_in_background()
     with OutputFolder(out, LOCATE_OUTPUTS + DEMO_SCENE_FILES) as folder:
         t0 = time.perf_counter()
         fans = fan_scene_defaults((size, size))
@@ -130,7 +105,6 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
         scene = write_scene(folder.path("scene.npy"), render_fan_scene, size=(size, size), fps=DEMO_FPS,
                             duration=duration, fans=fans, background="wallpaper", background_level=60.0, seed=0)
         render_s = time.perf_counter() - t0
-        imports.join()
         truth_tab = np.genfromtxt(scene["truth"], delimiter=",", names=True)
         truth = {"time_s": truth_tab["frame"] / DEMO_FPS, "cx": truth_tab["cx"], "cy": truth_tab["cy"]}
         located = locate_to_folder(scene["frames"], out, **DEMO_LOCATE, figures=True, video=video, truth=truth,

@@ -18,12 +18,11 @@ import os
 
 import numpy as np
 
-__all__ = ["pyplot", "panel_layout", "panel_grid", "frame_label", "timeseries", "trajectory", "trajectory_figsize",
+__all__ = ["panel_layout", "panel_grid", "frame_label", "timeseries", "trajectory", "trajectory_figsize",
            "OverlayVideo", "write_figures"]
 
 
-def pyplot():
-    """``matplotlib.pyplot`` on the Agg backend (imported on first use)."""
+def _plt():
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -122,7 +121,7 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
     0..1.2 (the paper's ratios stay near 0.7–1.1). The panels are laid out by
     :func:`panel_layout` from the frames' aspect ratio; each map has one colour bar.
     """
-    plt = pyplot()
+    plt = _plt()
     frames = sorted(maps)
     if not frames:
         raise ValueError("panel_grid needs at least one frame's maps")
@@ -177,7 +176,7 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
 
 def timeseries(table, path, truth=None, title=None):
     """x and y of the centroid and the number of vibration pixels against time."""
-    plt = pyplot()
+    plt = _plt()
     t = table["time_s"]
     fig, axes = plt.subplots(3, 1, figsize=(7, 6.5), sharex=True)
     for ax, key, label in ((axes[0], "cx", "x [pixel]"), (axes[1], "cy", "y [pixel]")):
@@ -210,7 +209,7 @@ def trajectory_figsize(frame_shape, side=6.0):
 
 def trajectory(table, first_frame, path, truth=None, title=None):
     """The xy trajectory of the centroid over the first input frame."""
-    plt = pyplot()
+    plt = _plt()
     H, W = first_frame.shape[:2]
     fig, ax = plt.subplots(figsize=trajectory_figsize((H, W)))
     ax.imshow(first_frame, cmap="gray", interpolation="nearest")
