@@ -126,12 +126,56 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
     if not frames:
         raise ValueError("panel_grid needs at least one frame's maps")
     lay = panel_layout(np.shape(maps[frames[0]]["I"])[:2], len(frames))
-    fig, axes = plt.subplots(lay["rows"], lay["cols"], figsize=lay["figsize"], squeeze=False, layout="constrained")
     kmax = max(float(np.max(maps[f]["K"])) for f in frames) or 1.0
     gmax = max(float(np.max(maps[f]["G"])) for f in frames) or 1.0
     vmax = max(kmax, gmax)
     imax = max(float(np.max(maps[f]["I"])) for f in frames)
     limits = {"I": (0, 255 if imax <= 255 else imax), "K": (0, vmax), "G": (0, vmax), "ratio": (0, 1.2), "V": (0, 1)}
+    draw = _panel_rows if lay["square_ish"] else _panel_blocks
+    fig = draw(plt, maps, frames, lay, limits, fps)
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path, dpi=110, pil_kwargs=_PNG)
+    plt.close(fig)
+    return path
+
+
+def _panel_rows(plt, maps, frames, lay, limits, fps):
+    """The paper's grid: one row per map, its frames side by side in one image (frames at the top).
+
+    Each row is a single image of the frames with white gaps between them and a frame drawn around
+    each, which looks like a row of panels and lays out in a fraction of the time.
+    """
+    from matplotlib.patches import Rectangle
+
+    H, W = np.shape(maps[frames[0]]["I"])[:2]
+    gap = max(1, round(0.06 * W))
+    step = W + gap
+    fig, axes = plt.subplots(len(_PANELS), 1, figsize=lay["figsize"], squeeze=False, layout="constrained")
+    for i, (label, key, cmap) in enumerate(_PANELS):
+        ax = axes[i, 0]
+        row = np.full((H, len(frames) * step - gap), np.nan, dtype=np.float32)  # NaN: the white gaps
+        for j, f in enumerate(frames):
+            row[:, j * step:j * step + W] = maps[f][key]
+        lo, hi = limits[key]
+        im = ax.imshow(row, cmap=plt.get_cmap(cmap).with_extremes(bad="white"), interpolation="nearest",
+                       vmin=lo, vmax=hi)
+        ax.set_frame_on(False)
+        for j in range(len(frames)):
+            ax.add_patch(Rectangle((j * step - 0.5, -0.5), W, H, fill=False, lw=0.8, ec="black"))
+        ax.set_yticks([])
+        ax.set_ylabel(label)
+        top = i == 0
+        ax.set_xticks([j * step + (W - 1) / 2 for j in range(len(frames))] if top else [],
+                      [frame_label(f, fps) for f in frames] if top else [])
+        ax.tick_params(axis="x", top=top, labeltop=top, bottom=False, labelbottom=False, length=0, labelsize=9)
+        fig.colorbar(im, ax=ax, shrink=0.9, pad=0.01)
+    return fig
+
+
+def _panel_blocks(plt, maps, frames, lay, limits, fps):
+    """Wide or tall frames: one axes per panel, each map's block of panels stacked or side by side."""
+    fig, axes = plt.subplots(lay["rows"], lay["cols"], figsize=lay["figsize"], squeeze=False, layout="constrained")
     for ax in axes.flat:
         ax.set_axis_off()
     for i, (label, key, cmap) in enumerate(_PANELS):
@@ -146,32 +190,20 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
             im = ax.imshow(np.asarray(maps[f][key], dtype=np.float32), cmap=cmap, interpolation="nearest",
                            vmin=lo, vmax=hi)
             when = frame_label(f, fps)
-            if lay["square_ish"]:
-                if j == 0:
-                    ax.set_ylabel(label)
-                if i == 0:
-                    ax.set_title(when, fontsize=9)
-            elif lay["orientation"] == "rows":
+            if lay["orientation"] == "rows":
                 ax.set_ylabel(when, fontsize=7, rotation=0, ha="right", va="center")
-                if j == 0:
-                    ax.set_title(label, fontsize=9, loc="left")
+                ax.xaxis.set_visible(False)  # no ticks, no label: nothing for the layout to measure
             else:
                 ax.set_xlabel(when, fontsize=7, rotation=90)
-                if j == 0:
-                    ax.set_title(label, fontsize=9, loc="left")
-            # an axis with neither ticks nor a label draws nothing: hidden, the layout skips measuring it
-            for axis in (ax.xaxis, ax.yaxis):
-                axis.set_visible(bool(axis.label.get_text()))
+                ax.yaxis.set_visible(False)
+            if j == 0:
+                ax.set_title(label, fontsize=9, loc="left")
         # one colour bar per map keeps the frames comparable
         if lay["orientation"] == "rows":
-            fig.colorbar(im, ax=block, shrink=0.9, pad=0.01, **({} if lay["square_ish"] else {"aspect": 8}))
+            fig.colorbar(im, ax=block, shrink=0.9, pad=0.01, aspect=8)
         else:
             fig.colorbar(im, ax=block, location="bottom", shrink=0.9, pad=0.01)
-    if title:
-        fig.suptitle(title)
-    fig.savefig(path, dpi=110, pil_kwargs=_PNG)
-    plt.close(fig)
-    return path
+    return fig
 
 
 def timeseries(table, path, truth=None, title=None):
