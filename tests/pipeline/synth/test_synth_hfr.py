@@ -104,3 +104,35 @@ def test_write_scene(tmp_path):
     assert json.loads((tmp_path / "s.json").read_text())["fps"] == 2000.0
     with pytest.raises(ValueError, match=".npy"):
         write_scene(tmp_path / "s.avi", render_fan_scene, n_frames=2)
+
+
+@pytest.mark.parametrize("moving", [False, True])
+def test_fan_coverage_is_the_fraction_of_covered_samples(moving):
+    """Each pixel's blade / hub value is the share of its S x ss x ss samples inside a blade / the hub."""
+    import math
+
+    from vibrotrack.pipeline.synth.hfr import _fan_coverage
+
+    fan = Fan(center=(6.0, 5.0), radius=5.0, blades=3, blade_duty=0.4, hub=0.3, tilt_deg=30.0, axis_deg=60.0)
+    B, S, ss, box = 2, 3, 2, (0, 0, 12, 11)
+    centers = np.tile(np.array(fan.center), (B, S, 1))
+    if moving:
+        centers[..., 0] += 0.37 * np.arange(B * S).reshape(B, S)
+    angles = np.linspace(0.0, 1.3, B * S).reshape(B, S)
+    blade, hub = _fan_coverage(fan, centers, angles, box, ss)
+    psi, squash = math.radians(fan.axis_deg), math.cos(math.radians(fan.tilt_deg))
+    for b, y, x in [(0, 5, 6), (1, 5, 9), (0, 2, 4), (1, 8, 3), (0, 5, 7), (1, 0, 0)]:
+        n_blade = n_hub = 0
+        for s in range(S):
+            for oy in ((np.arange(ss) + 0.5) / ss - 0.5):
+                for ox in ((np.arange(ss) + 0.5) / ss - 0.5):
+                    dx, dy = x + ox - centers[b, s, 0], y + oy - centers[b, s, 1]
+                    u = dx * math.cos(psi) + dy * math.sin(psi)
+                    v = (-dx * math.sin(psi) + dy * math.cos(psi)) / squash
+                    r, turn = math.hypot(u, v), (math.atan2(v, u) - angles[b, s]) * fan.blades / (2 * math.pi)
+                    n_hub += r <= fan.hub * fan.radius
+                    n_blade += fan.hub * fan.radius < r <= fan.radius and turn - math.floor(turn) < fan.blade_duty
+        n = S * ss * ss
+        assert (blade[b, y, x], hub[b, y, x]) == pytest.approx((n_blade / n, n_hub / n)), (b, y, x)
+    assert blade.shape == hub.shape == (B, 11, 12) and blade.dtype == np.float32
+    assert 0 < blade.max() <= 1 and hub.max() == 1
