@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 import pytest
+from scenes import drifting_flicker
 
 from vibrotrack.pipeline.cli import main
 from vibrotrack.pipeline.io.boxes import read_boxes
@@ -165,9 +166,7 @@ def test_bad_inputs(seq, tmp_path, capsys):
 
 def test_track_with_vibration_map_from_hfr_video(tmp_path):
     """Visible (gray HFR) + the localiser's G/K map as a second modality, tracking from frame 80."""
-    from test_av_inputs import _flicker
-
-    frames = _flicker(T=120)
+    frames = drifting_flicker(T=120)
     np.save(tmp_path / "hfr.npy", frames)
     out = tmp_path / "vib"
     x80 = 8 + 80 // 10

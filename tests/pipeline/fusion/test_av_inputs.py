@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 import pytest
 from scipy.io import savemat
+from scenes import drifting_flicker
 
 from vibrotrack.pipeline.fusion.alignment import AlignedStream
 from vibrotrack.pipeline.io.maps import MapStream, flip_maps, is_iit_folder, load_maps, reduce_bands
@@ -147,22 +148,11 @@ def test_aligned_errors():
         AlignedStream(MapStream(m, fps=12.0), (48, 64), 5, 12.0, interp="cubic")
 
 
-def _flicker(T=100, H=24, W=32, fps=1000.0, f=100.0):
-    """A 6x6 patch whose brightness is a 100 Hz square wave, drifting right 1 px every 10 frames."""
-    t = np.arange(T) / fps
-    frames = np.full((T, H, W), 50, np.uint8)
-    on = np.sin(2 * np.pi * f * t) >= 0
-    for i in range(T):
-        x = 8 + i // 10
-        frames[i, 9:15, x:x + 6] = 170 if on[i] else 80
-    return frames
-
-
 def test_vibration_maps_from_localizer():
     from vibrotrack.pipeline.fusion.alignment import vibration_maps
     from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
 
-    frames = _flicker()
+    frames = drifting_flicker()
     loc = VibrationLocalizer(1000.0, 100.0, 20.0)
     s = vibration_maps(frames, loc, which="ratio")
     assert s.maps.shape == frames.shape and s.fps == 1000.0 and s.maps.dtype == np.float32
