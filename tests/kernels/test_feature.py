@@ -48,9 +48,10 @@ def per_stage(sos, frames, n0, nf, theta1, theta2, warmup):
 CASES = [
     (2, np.uint8, (260, 13, 21), 18, 72, 30.0),
     (1, np.float32, (90, 1, 1), 2, 1, 5.0),
-    (3, np.uint16, (150, 1, 37), 5, 9, 30.0 * 200),
     # uint16 with nf * 65535 >= 2^24: K's window in float32 block sums instead of exact integers
-    (2, np.uint16, (420, 2, 9), 18, 260, 30.0 * 200),
+    # (n0 and nf are compile-time, so each case compiles the fused kernel once: uint16, 3 sections
+    # and one row share this case; uint8 covers K's exact integer window)
+    (3, np.uint16, (420, 1, 37), 5, 260, 30.0 * 200),
 ]
 
 
