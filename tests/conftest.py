@@ -17,6 +17,8 @@ ARCH = os.environ.get("VIBROTRACK_ARCH", "cpu").strip().lower() or "cpu"
 #: Set to 1 to fail, not skip, when ARCH does not start here.
 REQUIRE_ENV = "VIBROTRACK_REQUIRE_ARCH"
 _INSTALL_HINT = {"vulkan": "; install mesa-vulkan-drivers libvulkan1 to run this half"}
+#: Probes of ARCH before it counts as unavailable.
+PROBE_TRIES = 3
 
 
 def pytest_report_header(config):
@@ -29,9 +31,29 @@ def _arch_unavailable_reason():
         return None
     from vibrotrack.kernels import probe_archs
 
-    if ARCH in ("auto", "gpu") or probe_archs((ARCH,)).get(ARCH):
+    if ARCH in ("auto", "gpu"):
         return None
-    return f"{ARCH} is not available here{_INSTALL_HINT.get(ARCH, '')}"
+    # each probe starts Taichi on ARCH in a fresh process; one failed start is not taken as absence
+    for _ in range(PROBE_TRIES):
+        if probe_archs((ARCH,)).get(ARCH):
+            return None
+    return f"{ARCH} is not available here{_INSTALL_HINT.get(ARCH, '')}{_probe_error()}"
+
+
+def _probe_error():
+    """``"; probe said: ..."``: the last line the failed probe wrote to stderr (none: empty)."""
+    import subprocess
+    import sys
+
+    from vibrotrack.kernels._backend import _PROBE
+
+    try:
+        res = subprocess.run([sys.executable, "-c", _PROBE, ARCH], capture_output=True, text=True, timeout=120,
+                             env={**os.environ, "TI_LOG_LEVEL": "error"})
+    except (subprocess.TimeoutExpired, OSError) as exc:
+        return f"; probe said: {exc}"
+    lines = [ln.strip() for ln in res.stderr.splitlines() if ln.strip()]
+    return f"; probe said: {lines[-1][:300]}" if lines else ""
 
 
 def pytest_collection_modifyitems(config, items):
