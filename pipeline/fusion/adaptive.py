@@ -37,8 +37,8 @@ the one with the highest ``z * motion`` inside the gate is its measurement, with
 (:attr:`~AdaptiveParameters.search_boxes` boxes each side, which holds the gate) is correlated, and
 ``z``'s mean and standard deviation are those of the window: a peak is judged against its
 neighbourhood, at a fraction of the whole frame's cost (at 640 x 480 with a 64 x 48 box, a 320 x 240
-crop). Where the gate outgrows the window, and to re-acquire a lost track, the whole frame is. The weights are those of an inverse-variance mean scaled by
-confidence, ``w_i = (c_i / v_i) / sum_j (c_j / v_j)``, where ``v_i`` is the modality's measurement
+crop). Where the gate outgrows the window, and to re-acquire a lost track, the whole frame is.
+The weights are those of an inverse-variance mean scaled by confidence, ``w_i = (c_i / v_i) / sum_j (c_j / v_j)``, where ``v_i`` is the modality's measurement
 scatter (pixels^2 per axis) learnt from its innovations while it agreed with the track: the squared
 distance to the motion prediction, less the prediction's own variance, halved (two axes). The
 prediction does not contain the measurement, so a modality cannot vouch for itself; a coarse
@@ -396,9 +396,12 @@ class AdaptiveFusion:
         return work, surface, (st.x, st.y, st.max), offset, float(st.mean), float(st.std), tr.scale, (rx, ry)
 
     @staticmethod
-    def _window_stats(surface, offset, window):
-        """``mean, std`` of the part of ``surface`` (at ``offset``) under ``window``."""
+    def _window_stats(surface, offset, window, whole):
+        """``mean, std`` of the part of ``surface`` (at ``offset``) under ``window``; ``whole`` (the
+        statistics computed with the surface) where the window is all of it."""
         x0, y0, ww, wh = window
+        if (ww, wh) == surface.shape[::-1]:
+            return whole
         ox, oy = offset
         part = surface[y0 - oy:y0 - oy + wh, x0 - ox:x0 - ox + ww]
         return float(part.mean()), float(part.std())
@@ -427,14 +430,14 @@ class AdaptiveFusion:
         work, surface, first, (ox, oy), mean, std, s, (rx, ry) = self._surface(m, frame, region)
         peaks = surface_peaks(surface, p.candidates, rx, ry, first=first)
         pos = (np.array([_subpixel(surface, px, py) for px, py, _ in peaks], np.float64) + (ox, oy)) / s - m.bias
-        if region is None and (win[2], win[3]) != surface.shape[::-1]:
+        if region is None:
             # the whole surface: each candidate is compared with a search window's worth of it, around
             # the prediction (tracking) or around itself (re-acquisition)
             if lost:
                 wins = [self._window(m, px + ox, py + oy) for px, py, _ in peaks]
             else:
                 wins = [win] * len(peaks)
-            ms = [self._window_stats(surface, (ox, oy), w) for w in wins]
+            ms = [self._window_stats(surface, (ox, oy), w, (mean, std)) for w in wins]
         else:
             ms = [(mean, std)] * len(peaks)
         zs = np.array([(v - mu) / sd if sd > 0 else 0.0 for (_, _, v), (mu, sd) in zip(peaks, ms)])
@@ -555,9 +558,8 @@ class AdaptiveFusion:
             # down to the whole surface's mean), squared: a sharp NCC peak locates to a pixel, a broad
             # acoustic lobe to a fraction of its width
             hw = _half_width(surface, bx, by, mean) / s
-            win = self._window(m, bx, by)
-            if (win[2], win[3]) != surface.shape[::-1]:  # z: compared with the search window around it
-                mean, std = self._window_stats(surface, (0, 0), win)
+            # z: compared with the search window around the target
+            mean, std = self._window_stats(surface, (0, 0), self._window(m, bx, by), (mean, std))
             m.z_ref = (v - mean) / std if std > 0 else 0.0
             m.variance = max((0.25 * hw) ** 2, self.params.min_measurement_std ** 2)
             m.snr_ref = snr
