@@ -17,6 +17,7 @@ Three facts of Taichi 1.7.4 shape this module:
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import hashlib
 import json
@@ -296,6 +297,32 @@ def ensure_init():
             "vibrotrack.kernels.init() inside it."
         )
     return _state["arch"]
+
+
+@contextlib.contextmanager
+def compile_options(**options):
+    """Taichi compile options for the kernels that compile inside the block, restored after it.
+
+    Taichi reads its compile configuration when a kernel is first launched (and compiled), not
+    when it is defined, and it has one configuration per process; this sets fields of it for one
+    launch. Used where one kernel compiles much faster with a pass off and runs as fast (see
+    :func:`vibrotrack.kernels._vibration.feature._feature_kernel`). A launch of an already compiled
+    kernel is unaffected.
+
+    Parameters
+    ----------
+    **options
+        Fields of Taichi's ``CompileConfig`` (for example ``cfg_optimization=False``).
+    """
+    cfg = _ti().lang.impl.current_cfg()
+    before = {name: getattr(cfg, name) for name in options}
+    try:
+        for name, value in options.items():
+            setattr(cfg, name, value)
+        yield
+    finally:
+        for name, value in before.items():
+            setattr(cfg, name, value)
 
 
 def sync():

@@ -21,7 +21,7 @@ import numpy as np
 import taichi as ti
 
 from .. import _parallel
-from .._backend import ensure_init
+from .._backend import compile_options, ensure_init
 from . import core
 from .contract import FeatureResult, FeatureStream, feature_from_averages, maps_wanted
 from .iir import sosfilt_frames, sosfilt_frames_zi
@@ -35,6 +35,15 @@ def _int_k(dtype, nf):
     dtype = np.dtype(dtype)
     return dtype != np.float32 and nf * np.iinfo(dtype).max < 2**24
 
+
+#: Taichi compile options of the fused kernel. Taichi's control-flow-graph optimisation
+#: (store-to-load forwarding and dead-store elimination over every local variable) is quadratic in
+#: the kernel's size: with the window buffers as thread-local arrays it took 13 of the 24 s that
+#: compiling n0=16, nf=48 for uint8 took here. Without it the kernel compiles in 5-6.5 s, and LLVM's
+#: own passes (mem2reg, GVN) leave it as fast: 232 vs 236 frames/s at 512x512 on that scene, the
+#: same counts. The correlation kernels keep the pass: without it they compile no faster and run
+#: up to 2x slower.
+_COMPILE_OPTIONS = {"cfg_optimization": False}
 
 #: Pixels per thread of the fused CPU kernel: 8 float32 lanes (one AVX2 register) ran faster than
 #: 16 (2241 vs 2152 frames/s at 512x512) and compiles in a third of the time (9 s vs 30 s).
@@ -452,10 +461,11 @@ class VibrationFeature(FeatureStream):
         kern = _feature_kernel(self.sos.shape[0], L, core.ti_dtype(fr.dtype), self.n0, self.nf)
         # the fused kernel runs on CPU only, where NumPy outputs are written in place (no copies)
         mf = np.empty((len(want), 3, G, L) if want else (1, 1, 1, 1), np.float32)
-        kern(fr, self._coef, st["zi"], st["wx"], st["wg"], st["wm"], st["wk"], st["px"], st["pg"], st["lane"], G,
-             first % self.n0, first % self.nf, fresh, valid_from, np.float32(self.nf),
-             np.float32(self.theta1), np.float32(self.theta2), st["stripe"],
-             acc, box, slot, mf.reshape(-1))
+        with compile_options(**_COMPILE_OPTIONS):
+            kern(fr, self._coef, st["zi"], st["wx"], st["wg"], st["wm"], st["wk"], st["px"], st["pg"], st["lane"],
+                 G, first % self.n0, first % self.nf, fresh, valid_from, np.float32(self.nf),
+                 np.float32(self.theta1), np.float32(self.theta2), st["stripe"],
+                 acc, box, slot, mf.reshape(-1))
         self.frames_seen += T
         count = acc[:, :, 0].sum(axis=1, dtype=np.int64)
         sx = acc[:, :, 1].sum(axis=1, dtype=np.int64)

@@ -80,3 +80,21 @@ def test_kernel_cache_is_keyed_by_kernel_sources(tmp_path, taichi_arch):
     assert len(list(tmp_path.glob("vibrotrack-*"))) == 4
     in_use = os.path.normpath(ti.lang.impl.current_cfg().offline_cache_file_path)
     assert os.path.basename(in_use) == os.path.basename(_backend.kernel_cache_path())
+
+
+def test_compile_options_apply_inside_the_block_only(taichi_arch):
+    """compile_options sets Taichi compile-config fields for the launches inside the block and
+    restores them after it, also when the block raises."""
+    import taichi as ti
+
+    from vibrotrack.kernels import _backend
+
+    cfg = ti.lang.impl.current_cfg()
+    before = cfg.cfg_optimization
+    with _backend.compile_options(cfg_optimization=not before):
+        assert cfg.cfg_optimization is (not before)
+    assert cfg.cfg_optimization is before
+    with pytest.raises(RuntimeError):
+        with _backend.compile_options(cfg_optimization=not before):
+            raise RuntimeError("launch failed")
+    assert cfg.cfg_optimization is before
