@@ -396,6 +396,29 @@ def _scene_speaker(rng, cam, tv, dense_t, n, fs):
     def yaw(k, t):
         return 1.3 * np.sin(2 * np.pi * t / (3.0 + k) + ph[k, 1]) + (0.0 if k == 0 else 0.4)
 
+    def hides_target(k, t):
+        """Whether person ``k`` stands in front of the target's head at time ``t``: its head box or the
+        bounding box of its torso (as :func:`_draw_person` draws them) overlaps the target's head box."""
+        f = cam.fx
+        c0, c = path(0, t), path(k, t)
+        if c[2] >= c0[2]:
+            return False
+        (u0, v0), (u, v) = cam.project(c0), cam.project(c)
+        hw0, hh0 = 0.085 * f / c0[2], 0.115 * f / c0[2]
+        hw, hh, m = 0.085 * f / c[2], 0.115 * f / c[2], f / c[2]
+        parts = [(u - hw, v - hh, u + hw, v + hh),  # head; torso ellipse: centre v + hh + 0.45 m, axes 0.2 m, 0.42 m
+                 (u - 0.2 * m, v + hh + 0.03 * m, u + 0.2 * m, v + hh + 0.87 * m)]
+        return any(a < u0 + hw0 and b < v0 + hh0 and a1 > u0 - hw0 and b1 > v0 - hh0 for a, b, a1, b1 in parts)
+
+    # A tracker is started on the target's box in the first frame, so the target must be in view
+    # there: with someone in front of it, the first box shows that person and a visible tracker
+    # correctly follows them. Draw the walks again until nobody hides the target at t = 0 (a seed
+    # whose first draw shows the target gives the same sequence as without this rule).
+    redraws = 0
+    while any(hides_target(k, 0.0) for k in range(1, n_people)):
+        ph = rng.uniform(0, 2 * np.pi, (n_people, 3))
+        redraws += 1
+
     bg = _room_background(rng, w, h, wall=(190, 186, 176))
     bank = _noise_bank(rng, h, w)
 
@@ -421,7 +444,7 @@ def _scene_speaker(rng, cam, tv, dense_t, n, fs):
     sources += [_Source(f"{s.name} back-wall reflection", dense_t, _mirror(s.points, 2, back_z), s.signal, 0.45 * s.gain)
                 for s in sources[:n_people]]
     info = {"people": n_people, "talk_fraction": talk_info, "room": {"floor_y": floor_y, "back_z": back_z},
-            "target": "face of person 0"}
+            "target": "face of person 0", "walks_redrawn": redraws}
     return render, sources, info, 3.2, (1000.0, 6000.0)
 
 

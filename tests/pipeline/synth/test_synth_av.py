@@ -89,3 +89,19 @@ def test_bad_kind_and_array(tmp_path):
         make_av_sequence("av-cat", tmp_path, quick=True)
     with pytest.raises(InputError, match="array must be 64, 128"):
         make_av_sequence("av-drone", tmp_path, quick=True, array="17")
+
+
+@pytest.mark.parametrize("seed", [0, 4])
+def test_speaker_is_in_view_in_the_first_frame(tmp_path, arch, seed):
+    """A tracker starts on the first frame's box, so nobody may stand in front of the target there:
+    below the target's head box lies its own (blue) shirt, not a nearer person's. Seeds 0 and 4 first
+    drew walks with someone in front of the target's head at t = 0 (the olive-shirted person at seed 0)."""
+    res = make_av_sequence("av-speaker", tmp_path, seed=seed, quick=True, size=(320, 240), duration=0.25)
+    assert res["meta"]["scene"]["walks_redrawn"] >= 1
+    vis = np.load(res["paths"]["visible"])
+    x, y, w, h = read_boxes(tmp_path / "groundtruth.txt")[0]
+    # the torso's centre is 0.45 m below the head's bottom; the head box is 0.23 m high
+    u, v = int(round(x + w / 2)), int(round(y + h + 0.45 / 0.23 * h))
+    colour = vis[0, v - 1:v + 2, u - 1:u + 2].reshape(-1, 3).mean(axis=0)
+    shirts = np.array([(40, 80, 160), (160, 50, 50), (60, 130, 60), (120, 100, 40)], float)
+    assert int(np.argmin(np.linalg.norm(shirts - colour, axis=1))) == 0, colour
