@@ -24,6 +24,7 @@ The binaries reach the cache when the process exits normally.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -114,22 +115,23 @@ def warmup_plan(only=None, *, locate=None, track_frame_size=TRACK_FRAME_SIZE,
     if w > W or h > H:
         raise InputError(f"the template ({w}x{h}) must fit in the frame ({W}x{H})")
     plan = []
+    # each step's callable binds its own localiser and dtype (a closure would see the last ones)
     if "demo" in only:
-        loc = VibrationLocalizer(DEMO_FPS, **DEMO_LOCATE)
-        plan.append((_vibration_label("demo", loc, np.uint8), lambda: _vibration_step(loc, np.uint8)))
+        demo = VibrationLocalizer(DEMO_FPS, **DEMO_LOCATE)
+        plan.append((_vibration_label("demo", demo, np.uint8), functools.partial(_vibration_step, demo, np.uint8)))
     if "locate" in only:
         params = {**LOCATE_DEFAULTS, **(locate or {})}
         params.setdefault("half_width", params["f0"] / 10.0)  # the band's width is not compiled in
         loc = VibrationLocalizer(**params)
         for dt in LOCATE_DTYPES:
             plan.append((_vibration_label(f"locate at {loc.fps:g} fps, f0 = {loc.f0:g} Hz", loc, dt),
-                         lambda dt=dt: _vibration_step(loc, dt)))
+                         functools.partial(_vibration_step, loc, dt)))
     if "track" in only:
         for channels in (1, 3):
             for dt in TRACK_DTYPES:
                 name = (f"track: correlation, {'gray' if channels == 1 else 'RGB'} {np.dtype(dt).name}, "
                         f"frames {W}x{H}, template {w}x{h}")
-                plan.append((name, lambda c=channels, dt=dt: _track_step((W, H), (w, h), c, dt)))
+                plan.append((name, functools.partial(_track_step, (W, H), (w, h), channels, dt)))
     if "acoustic" in only:
         plan.append(("acoustic: beamformer, classic steering, diagonal removed", _acoustic_step))
     return plan

@@ -73,3 +73,21 @@ def test_rate_text_names_compilation_only_when_the_first_result_is_late():
     single = rate_text({"first_result": {"seconds": 10.0, "frames": 75}, "frames_per_second": None})
     assert "including any kernel compilation" in single and "then" not in single
     assert rate_text({"first_result": None, "frames_per_second": None}) == "no frame processed"
+
+
+def test_each_step_runs_what_its_label_names(monkeypatch):
+    """Every vibration step compiles the localiser and dtype its name gives (the demo's windows too
+    when locate's follow it in the plan), and every track step its own geometry."""
+    from vibrotrack.pipeline import warmup
+
+    ran = []
+    monkeypatch.setattr(warmup, "_vibration_step", lambda loc, dt: ran.append(
+        warmup._vibration_label("", loc, dt).split(": ", 1)[1]))
+    monkeypatch.setattr(warmup, "_track_step", lambda size, tpl, c, dt: ran.append((size, tpl, c, dt)))
+    plan = warmup_plan(["demo", "locate", "track"], locate={"fps": 1000.0, "f0": 80.0})
+    for _, run in plan:
+        run()
+    names = [n for n, _ in plan]
+    for name, what in zip(names[:1 + len(LOCATE_DTYPES)], ran):
+        assert name.endswith(what), (name, what)
+    assert ran[1 + len(LOCATE_DTYPES):] == [((640, 480), (40, 32), c, dt) for c in (1, 3) for dt in TRACK_DTYPES]
