@@ -134,21 +134,34 @@ def probe_archs(names=("cpu", "cuda", "vulkan", "metal"), timeout=120):
         to CPU counts as False). Each probe runs in a fresh process because Taichi cannot be
         re-initialised safely in one.
     """
-    out = {}
-    for name in names:
-        try:
-            res = subprocess.run(
-                [sys.executable, "-c", _PROBE, name],
-                capture_output=True,
-                text=True,
-                timeout=timeout,
-                env={**os.environ, "TI_LOG_LEVEL": "error"},
-            )
-            line = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
-            out[name] = res.returncode == 0 and bool(line) and json.loads(line[-1])["arch"] == name
-        except (subprocess.TimeoutExpired, OSError, ValueError):
-            out[name] = False
-    return out
+    return {name: probe_arch(name, timeout)[0] for name in names}
+
+
+def probe_arch(name, timeout=120):
+    """One probe of :func:`probe_archs`: ``(started, reason)``, where ``reason`` is ``""`` when Taichi
+    started on ``name``, else the last line the probe wrote to stderr, or why it did not run
+    (a silent fallback to CPU says so)."""
+    try:
+        res = subprocess.run(
+            [sys.executable, "-c", _PROBE, name],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env={**os.environ, "TI_LOG_LEVEL": "error"},
+        )
+    except (subprocess.TimeoutExpired, OSError) as exc:
+        return False, str(exc)
+    line = [ln for ln in res.stdout.splitlines() if ln.startswith("{")]
+    try:
+        got = json.loads(line[-1])["arch"] if res.returncode == 0 and line else None
+    except (ValueError, KeyError):
+        got = None
+    if got == name:
+        return True, ""
+    if got is not None:
+        return False, f"Taichi fell back to {got}"
+    errors = [ln.strip() for ln in res.stderr.splitlines() if ln.strip()]
+    return False, errors[-1][:300] if errors else f"the probe exited with status {res.returncode}"
 
 
 def _pick_auto():

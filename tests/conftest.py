@@ -29,31 +29,16 @@ def _arch_unavailable_reason():
     """None where ARCH starts here, else the one reason every test is skipped for."""
     if ARCH == "cpu":
         return None
-    from vibrotrack.kernels import probe_archs
+    from vibrotrack.kernels._backend import probe_arch
 
     if ARCH in ("auto", "gpu"):
         return None
     # each probe starts Taichi on ARCH in a fresh process; one failed start is not taken as absence
     for _ in range(PROBE_TRIES):
-        if probe_archs((ARCH,)).get(ARCH):
+        started, why = probe_arch(ARCH)
+        if started:
             return None
-    return f"{ARCH} is not available here{_INSTALL_HINT.get(ARCH, '')}{_probe_error()}"
-
-
-def _probe_error():
-    """``"; probe said: ..."``: the last line the failed probe wrote to stderr (none: empty)."""
-    import subprocess
-    import sys
-
-    from vibrotrack.kernels._backend import _PROBE
-
-    try:
-        res = subprocess.run([sys.executable, "-c", _PROBE, ARCH], capture_output=True, text=True, timeout=120,
-                             env={**os.environ, "TI_LOG_LEVEL": "error"})
-    except (subprocess.TimeoutExpired, OSError) as exc:
-        return f"; probe said: {exc}"
-    lines = [ln.strip() for ln in res.stderr.splitlines() if ln.strip()]
-    return f"; probe said: {lines[-1][:300]}" if lines else ""
+    return f"{ARCH} is not available here{_INSTALL_HINT.get(ARCH, '')}; probe said: {why}"
 
 
 def pytest_collection_modifyitems(config, items):

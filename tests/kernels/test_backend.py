@@ -34,6 +34,10 @@ def test_missing_arch_is_an_error_not_a_fallback():
     avail = kernels.probe_archs(("cuda",))
     if avail["cuda"]:
         pytest.skip("this machine has CUDA")
+    # one probe says why: Taichi falls back to the CPU where CUDA does not start
+    from vibrotrack.kernels._backend import probe_arch
+
+    assert probe_arch("cuda") == (False, "Taichi fell back to cpu")
     code = "import vibrotrack.kernels as k\ntry:\n k.init('cuda')\nexcept k.BackendError as e: print('ERR', e)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True).stdout
     assert "ERR arch 'cuda' is not available" in out
