@@ -37,12 +37,12 @@ def _int_k(dtype, nf):
 
 
 #: Taichi compile options of the fused kernel. Taichi's control-flow-graph optimisation
-#: (store-to-load forwarding and dead-store elimination over every local variable) is quadratic in
-#: the kernel's size: with the window buffers as thread-local arrays it took 13 of the 24 s that
-#: compiling n0=16, nf=48 for uint8 took here. Without it the kernel compiles in 5-6.5 s, and LLVM's
-#: own passes (mem2reg, GVN) leave it as fast: 232 vs 236 frames/s at 512x512 on that scene, the
-#: same counts. The correlation kernels keep the pass: without it they compile no faster and run
-#: up to 2x slower.
+#: (store-to-load forwarding and dead-store elimination over every local variable) is slow on a
+#: kernel with this many thread-local window buffers: it took 13 of the 24 s that compiling n0=16,
+#: nf=48 for uint8 took here. Without it the kernel compiles 2.6-3x faster, and LLVM's own passes
+#: leave it as fast (an interleaved A/B of both builds in one process at 512x512: 0.97-1.0x the
+#: frames/s, the same results bit for bit). The correlation kernels keep the pass: without it they
+#: compile no faster and run up to 2.2x slower.
 _COMPILE_OPTIONS = {"cfg_optimization": False}
 
 #: Pixels per thread of the fused CPU kernel: 8 float32 lanes (one AVX2 register) ran faster than
