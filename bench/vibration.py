@@ -26,6 +26,9 @@ from vibrotrack.bench.records import record, references_wanted, time_call
 
 FS, F0, HW, N0, NF = 2000.0, 110.0, 10.0, 18, 72
 SIZES = (64, 128, 256, 512, 1024, 2048)
+#: ``--quick``: a smoke test of the suite (figures not meaningful): a frame under 4 KiB and one of
+#: 4 KiB (which ``process`` copies into padded rows first, see :func:`roofline_work`)
+QUICK_SIZES = (48, 64)
 
 
 def _frames(n, T, seed=0, block=16):
@@ -187,7 +190,7 @@ def _bench_one(n, quick):
     feat.process(frames)  # first chunk: compilation, allocation, fresh state
     first = time.perf_counter() - t0
     timing = time_call(lambda: feat.process(frames), repeats=5, warmup=1,
-                       min_time=0.5 if quick else 2.0)
+                       min_time=0.0 if quick else 2.0)
     out.append(record("vibration", "VibrationFeature", "taichi", f"{n}x{n}", timing, T, "frames/s",
                       params=params, compile_s=max(first - timing["median_s"], 0.0), pixels=n * n))
     del feat  # its state (2.4 GB at 2048x2048), before the references make theirs
@@ -204,10 +207,10 @@ def _bench_one(n, quick):
 
 
 def run_suite(quick=False, sizes=None):
-    """Benchmark records (:func:`vibrotrack.bench.records.record`) for the given frame sizes (default: all;
-    2048x2048 only when asked for or not ``quick``)."""
+    """Benchmark records (:func:`vibrotrack.bench.records.record`) for the given frame sizes (default:
+    :data:`SIZES`, or :data:`QUICK_SIZES` when ``quick``)."""
     if sizes is None:
-        sizes = [s for s in SIZES if not (quick and s > 512)]
+        sizes = QUICK_SIZES if quick else SIZES
     results = []
     for n in sizes:
         results += _bench_one(int(n), quick)

@@ -6,6 +6,13 @@ per arch, in separate processes, because Taichi cannot re-initialise safely in o
 Where the arch does not start on this machine (no Vulkan driver, say), every test is skipped with
 one reason, so the command passes on any fresh machine; with ``VIBROTRACK_REQUIRE_ARCH=1`` (CI sets
 it) the run fails instead, so CI cannot pass without running the suite on that arch.
+
+README's command runs each half on pytest-xdist workers (``-n auto --dist loadgroup``), one Taichi
+process each. A cold run is mostly compiling kernels, one compiled form at a time per process, so
+workers on separate cores divide it. A worker compiles the forms its tests need, so tests that share
+forms (or a module-scoped fixture) must run on one worker: every test is in the ``xdist_group`` of
+its module unless it names another (a module with long-compiling tests splits into groups that
+share no forms).
 """
 
 import os
@@ -41,7 +48,11 @@ def _arch_unavailable_reason():
     return f"{ARCH} is not available here{_INSTALL_HINT.get(ARCH, '')}; probe said: {why}"
 
 
+@pytest.hookimpl(tryfirst=True)  # before pytest-xdist's hook reads the groups
 def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("xdist_group") is None:
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
     reason = _arch_unavailable_reason()
     if reason is None:
         return

@@ -1,7 +1,7 @@
 """The benchmark harness (:mod:`vibrotrack.bench`, `vibrotrack bench`).
 
-A --quick run of every suite on this session's arch (in a worker process, as the harness always
-does), validated against the package's schema.json. Benchmarks measure; these tests only check
+A --quick run of every suite (of two on archs other than the CPU: see SUITES) on this session's
+arch (in a worker process, as the harness always does), validated against the package's schema.json. Benchmarks measure; these tests only check
 that the harness runs, records what it should and renders it: no timing assertions.
 """
 
@@ -32,10 +32,14 @@ def move_max_twin(frames, n, state=None):
 '''
 
 
-#: every suite that runs by default, and on the CPU the opt-in batch suite (Dask workers on the CPU:
-#: run once), all in one run of the harness (one host fingerprint, one worker per suite)
-SUITES = runner.discover_suites(opt_in=False)
-BATCH = os.environ.get("VIBROTRACK_ARCH", "cpu") == "cpu" and importlib.util.find_spec("distributed") is not None
+#: On the CPU: every suite that runs by default, and the opt-in batch suite (Dask workers on the CPU),
+#: all in one run of the harness (one host fingerprint, one worker per suite). The harness's code is
+#: the same on every arch but for the arch its worker starts, and the kernels' parity on each arch is
+#: the kernel tests' business, so on other archs (lavapipe runs the quick suites for minutes) the run
+#: holds the two single-kernel suites: enough to show that the worker starts that arch and records it.
+ON_CPU = os.environ.get("VIBROTRACK_ARCH", "cpu") == "cpu"
+SUITES = runner.discover_suites(opt_in=False) if ON_CPU else ["iir", "window"]
+BATCH = ON_CPU and importlib.util.find_spec("distributed") is not None
 
 
 @pytest.fixture(scope="module")

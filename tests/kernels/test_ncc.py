@@ -1,7 +1,9 @@
 """Correlation surfaces (docs/method.md §2.1-2.2): Taichi kernels against OpenCV's TM_CCOEFF_NORMED and properties.
 
 Image sizes are chosen so that few FFT sizes are compiled (the direct path takes the template size
-at run time: one kernel per dtype).
+at run time: one kernel per dtype). The CPU one-launch kernel's forms take the longest to compile:
+the tests of each form set run in one pytest-xdist group (tests/conftest.py), and the groups share
+no forms but one.
 """
 
 import subprocess
@@ -134,6 +136,7 @@ def test_large_bright_frame_denominators(rng):
         assert abs(got[y, x] - exact) <= PARITY, (y, x, got[y, x], exact)
 
 
+@pytest.mark.xdist_group("ncc-720p")
 def test_720p_fft_parity(rng, monkeypatch, arch):
     """A frame large enough for 1024-point transforms and long window sums (on lavapipe a shader
     loop past ~65k iterations stops silently: the kernels keep their work items short); on CPU, of
@@ -274,6 +277,9 @@ def test_matcher_stats_equal_surface_stats(rng, channels):
 #: the denominators' window sums). test_720p_fft_parity runs the kernel at the default threshold.
 ONE_LAUNCH_HW = (40, 52)
 GRAY_TPL, RGB_TPL = (11, 17), (10, 16)
+#: pytest-xdist groups of the tests that compile the gray and the colour forms of the kernel
+ONE_LAUNCH_GRAY = pytest.mark.xdist_group("ncc-one-launch-gray")
+ONE_LAUNCH_RGB = pytest.mark.xdist_group("ncc-one-launch-rgb")
 
 
 @pytest.fixture
@@ -297,7 +303,8 @@ def _spy_pipeline(monkeypatch):
     return launched
 
 
-@pytest.mark.parametrize("channels,dtype", [(1, np.uint8), (3, np.float32)])
+@pytest.mark.parametrize("channels,dtype", [pytest.param(1, np.uint8, marks=ONE_LAUNCH_GRAY),
+                                            pytest.param(3, np.float32, marks=ONE_LAUNCH_RGB)])
 def test_single_launch_path(rng, one_launch, arch, channels, dtype):
     # the one-launch CPU pipeline: same surfaces (cv2) and same statistics
     shape = ONE_LAUNCH_HW if channels == 1 else ONE_LAUNCH_HW + (3,)
@@ -329,8 +336,8 @@ def test_single_launch_path(rng, one_launch, arch, channels, dtype):
     assert {k[:3] for k in one_launch} == {(48, 48, channels)}
 
 
-@pytest.mark.parametrize("path,shape,method", [("one-launch", ONE_LAUNCH_HW, "fft"),
-                                               ("one-launch", ONE_LAUNCH_HW + (3,), "fft"),
+@pytest.mark.parametrize("path,shape,method", [pytest.param("one-launch", ONE_LAUNCH_HW, "fft", marks=ONE_LAUNCH_GRAY),
+                                               pytest.param("one-launch", ONE_LAUNCH_HW + (3,), "fft", marks=ONE_LAUNCH_RGB),
                                                ("separate", (H, W), "fft"), ("separate", (H, W, 3), "direct")])
 def test_set_template_equals_new_matcher(rng, request, arch, path, shape, method):
     # a tracker's template update: set_template gives the surfaces of a new matcher, bit for bit,
@@ -380,6 +387,7 @@ def _one_launch_results(gray, tg, rgb, tc):
     return [s, st.x, st.y, st.max, kernels.TemplateMatcher(tc, rgb.shape, method="fft").surface(rgb)]
 
 
+@ONE_LAUNCH_GRAY
 def test_single_launch_participants(rng, monkeypatch, one_launch, arch):
     # the one-launch kernel's participants claim work items from shared counters and wait only for
     # items another participant claimed: more participants than threads (those past the threads
@@ -395,6 +403,7 @@ def test_single_launch_participants(rng, monkeypatch, one_launch, arch):
     assert {k[2] for k in one_launch} == {1, 3}
 
 
+@pytest.mark.xdist_group("ncc-one-launch-serial")
 def test_single_launch_one_thread(rng, tmp_path, one_launch, arch):
     # with cpu_max_num_threads=1 the one-launch kernel runs serially in the calling thread (another
     # compiled form, so another process): the same results as with the thread pool, to float32

@@ -1,4 +1,9 @@
-"""`vibrotrack experiments`: a tiny configuration end to end, and the command line's checks."""
+"""`vibrotrack experiments`: a tiny configuration end to end, and the command line's checks.
+
+Run in the cpu pass of the suite only: the experiments call the same pipeline on every arch, the
+kernels under it are compared with their twins on each arch in tests/kernels, and on lavapipe this
+module alone took 47 s of a cold run.
+"""
 
 import json
 from dataclasses import replace
@@ -11,6 +16,10 @@ from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.experiments.config import FAN_PARAMS
 from vibrotrack.pipeline.experiments.multicopter import trimmed_centroid
 from vibrotrack.pipeline.experiments.vibration import region_stats
+
+from conftest import ARCH
+
+pytestmark = pytest.mark.skipif(ARCH != "cpu", reason="the experiments run once, in the cpu pass of the suite")
 
 
 def _micro():
