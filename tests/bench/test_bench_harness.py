@@ -1,8 +1,9 @@
 """The benchmark harness (:mod:`vibrotrack.bench`, `vibrotrack bench`).
 
 A --quick run of every suite (of two on archs other than the CPU: see SUITES) on this session's
-arch (in a worker process, as the harness always does), validated against the package's schema.json. Benchmarks measure; these tests only check
-that the harness runs, records what it should and renders it: no timing assertions.
+arch (in a worker process, as the harness always does), validated against the package's
+schema.json. Benchmarks measure; these tests only check that the harness runs, records what it
+should and renders it: no timing assertions.
 """
 
 import importlib.util
