@@ -20,6 +20,8 @@ import pytest
 from vibrotrack.bench import host, plots, records, report, runner, schema
 from vibrotrack.pipeline.cli import main
 
+from conftest import ARCH
+
 BENCH = runner.BENCH_DIR
 
 VARIANT_SOURCE = '''
@@ -38,7 +40,7 @@ def move_max_twin(frames, n, state=None):
 #: the same on every arch but for the arch its worker starts, and the kernels' parity on each arch is
 #: the kernel tests' business, so on other archs (lavapipe runs the quick suites for minutes) the run
 #: holds the two single-kernel suites: enough to show that the worker starts that arch and records it.
-ON_CPU = os.environ.get("VIBROTRACK_ARCH", "cpu") == "cpu"
+ON_CPU = ARCH == "cpu"
 SUITES = runner.discover_suites(opt_in=False) if ON_CPU else ["iir", "window"]
 BATCH = ON_CPU and importlib.util.find_spec("distributed") is not None
 

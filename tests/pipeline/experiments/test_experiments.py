@@ -2,7 +2,7 @@
 
 Run in the cpu pass of the suite only: the experiments call the same pipeline on every arch, the
 kernels under it are compared with their twins on each arch in tests/kernels, and on lavapipe this
-module alone took 47 s of a cold run.
+module took about 47 s of a cold run (measured while the host also ran the cpu half).
 """
 
 import json
