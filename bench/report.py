@@ -14,7 +14,7 @@ from pathlib import Path
 from vibrotrack.bench import HarnessError
 from vibrotrack.bench.host import host_key, host_label, machine_identity
 from vibrotrack.bench.records import is_reference
-from vibrotrack.bench.roofline import roofline_table
+from vibrotrack.bench.roofline import limits, roofline_table
 
 #: the vibration paper, Table 1 (docs/method.md §1): whole feature on an i7-4820K (2013), p = 4, CPU
 PAPER_TABLE1 = {
@@ -388,11 +388,14 @@ def _measured(value, unit):
     return f"{value:g} {unit}" if value else "not measured"
 
 
-def _roofline_section(rows, host):
-    """The host's roofline over every suite's records (empty when no suite declares its work)."""
+def _roofline_section(rows, host, heading=True):
+    """The host's roofline over every suite's records (empty when no suite declares its work); with
+    ``heading`` False, the table alone."""
     table = roofline_table(rows, host, skip_params=("fs", "f0", "half_width"))
     if not table:
         return []
+    if not heading:
+        return [table, ""]
     return ["### Roofline", "",
             "Bytes and operations per unit of work are declared beside each suite (`roofline_work` in "
             "`bench/<suite>.py`, derivations in its docstring); the memory roof is the bandwidth over the "
@@ -452,7 +455,20 @@ def render_performance_page(run_doc, source=None, rel_to=None):
         out += [f"## Host: {host.get('cpu_model')}, {host.get('cores')} cores", "", _fingerprint_table(host), ""]
         out += _backends_line(sub) + [""]
         rows_all = flat_records(sub)
-        out += _roofline_section(rows_all, host)
+        # each suite's records against the limits measured in its own run: merged runs of one host
+        # measured its bandwidth more than once, and a kernel's fraction is of the limit beside it
+        by_limits = {}
+        for doc in sub["documents"]:
+            fp = document_host(doc) or host
+            by_limits.setdefault(limits(fp), (fp, []))[1].append(doc)
+        shown = False
+        for fp, docs in by_limits.values():
+            section = _roofline_section(flat_records({**sub, "documents": docs}), fp, heading=not shown)
+            if section and len(by_limits) > 1:
+                suites = ", ".join(dict.fromkeys(d["suite"] for d in docs))
+                section[-2] = f"Suites {suites}, against the limits measured in their run:\n\n" + section[-2]
+            out += section
+            shown = shown or bool(section)
         for suite in sub["suites"]:
             rows = [r for r in rows_all if r["suite"] == suite]
             if not rows:

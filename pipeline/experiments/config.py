@@ -96,7 +96,11 @@ class Config:
     goal_seeds : tuple of int
         Seeds of the sequences of the fusion-goals experiment (adaptive fusion against its inputs).
     goal_analogues : tuple of str
-        Audio-visual analogues it tracks (short 320 x 240 form).
+        Audio-visual analogues it tracks.
+    goal_analogue_quick : bool
+        Track the analogues in their short 320 x 240 form (``make_av_sequence(quick=True)``) rather
+        than the 640 x 480, 150-frame form of the ``av`` experiment, whose mean the paper's numbers
+        are compared with.
     goal_conditions : tuple of str
         Stress conditions it tracks (:data:`vibrotrack.pipeline.synth.stress.CONDITIONS`).
     goal_stress_size : (int, int)
@@ -134,7 +138,8 @@ class Config:
     fusion_variants: bool = True
     goal_seeds: tuple = (0, 1, 2)
     goal_analogues: tuple = ("av-drone", "av-speaker", "av-motorbike")
-    goal_conditions: tuple = ("pauses", "second-source", "crossing", "occlusion", "approach", "calibration")
+    goal_analogue_quick: bool = False
+    goal_conditions: tuple = ("pauses", "second-source", "crossing", "occlusion", "decoy", "approach", "calibration")
     goal_stress_size: tuple = (320, 240)
     goal_stress_duration: float = 2.0
     goal_stress_maps: str = "beamformed"
@@ -177,7 +182,8 @@ def make_config(preset="full"):
         return Config()
     if preset == "quick":
         return Config(name="quick", fan_size=128, fan_duration=0.15, moving_duration=1.0, mc_size=160, mc_duration=1.5,
-                      angles=tuple(range(0, 91, 10)), n_maps=4, series_step_s=0.01, tracker_fps=25.0, av_quick=True)
+                      angles=tuple(range(0, 91, 10)), n_maps=4, series_step_s=0.01, tracker_fps=25.0, av_quick=True,
+                      goal_analogue_quick=True)
     if preset == "tiny":
         return Config(name="tiny", fan_size=48, fan_duration=0.115, moving_duration=0.14, mc_size=96, mc_duration=0.2,
                       apertures=(2.0, 8.0), blurs=(0.0, 2.0), focals=(60, 160), angles=(0, 60), rps=(30, 37),

@@ -1,4 +1,4 @@
-"""The adaptive fusion rule: confidence-aware weights, a motion prior, loss recovery, template care and scale.
+"""The adaptive fusion rule: confidence-aware weights, a motion prior, loss recovery, parting, template care and scale.
 
 The paper's rule (docs/method.md §2.4) weights each modality by ``sigma_i * S_i``. Those numbers are
 not comparable across modalities (a textured template gives sharp NCC peaks, an acoustic lobe a
@@ -59,6 +59,19 @@ a track lost for long is re-acquired from the whole surface once a candidate is 
 prediction, never around its own previous peak, so a modality that strayed is re-seeded from the
 fused estimate at the next frame.
 
+Parting: every modality also keeps a track of its own (the same motion model, fed only by its own
+candidates inside its own gate). Where the candidate a modality's own track follows falls outside
+the fused gate, having been inside it the frame before, the target and the track separated
+gradually (a jump to a far place leaves the modality's own gate too: a second source that starts
+elsewhere is no parting). At that frame the side that shows more alone keeps the track: each own
+track's candidate is weighed by level x sharpness x its ambiguity among all the modality's
+candidates x reliability x its agreement with its own track's prediction, the fused prediction
+left out, since a track that followed one modality's mistake predicts that mistake. If the parting
+modality shows more (and at least :attr:`~AdaptiveParameters.reacquire_confidence`), the fused
+track continues from its own track (mode ``reseeded``); otherwise its own track is re-seeded from the
+fused one. A template that stuck to the background or to an occluder while the sound moved on with
+the target is left this way.
+
 Template care: the first template is kept as an anchor. An appearance modality's running template
 is updated (rate :attr:`~AdaptiveParameters.template_rate`) only on frames where that modality
 agreed with the fused estimate with confidence >= :attr:`~AdaptiveParameters.update_confidence` and
@@ -72,6 +85,7 @@ the fused box; the box grows or shrinks by one step where a resized template fit
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, fields
 
@@ -315,6 +329,10 @@ class _Modality:
         self.z_ref = None
         self.snr_ref = None
         self.bias = np.zeros(2)  # level maps: where the map's peak lies relative to the box (pixels)
+        # this modality's own track (the fused motion model's twin, fed only by this modality's
+        # candidates, gated by its own prediction): where this modality alone says the target is
+        self.own = None
+        self.with_track = True  # whether, last frame, the own track's candidate was inside the fused gate
 
 
 class AdaptiveFusion:
@@ -344,6 +362,7 @@ class AdaptiveFusion:
                                        velocity_decay=math.exp(-1.0 / (params.fps * params.velocity_memory_s)),
                                        position_std=params.min_measurement_std,
                                        max_std=float(max(self.frame_shape)))
+        self._restart_own_tracks()
         self.scale = 1.0
         self.position = self.motion.position
         self.unmeasured = 0  # frames since the last accepted measurement
@@ -352,10 +371,10 @@ class AdaptiveFusion:
 
     # ------------------------------------------------------------ measurements
     @staticmethod
-    def _level_contrast(a, box_mean):
-        """Contrast (dB) of a box's mean level over the map's median; None if the map has no positive
-        median (not a power-like map)."""
-        med = float(np.median(a[::4, ::4]))
+    def _level_contrast(a, box_mean, med=None):
+        """Contrast (dB) of a box's mean level over the map's median (``med``, if already computed
+        for this map); None if the map has no positive median (not a power-like map)."""
+        med = float(np.median(a[::4, ::4])) if med is None else med
         if not med > 0:
             return None
         return 10.0 * math.log10(max(float(box_mean), 1e-30) / med)
@@ -424,7 +443,15 @@ class AdaptiveFusion:
         return (win if inside_x and inside_y else None), win
 
     def _measure(self, m, frame, lost):
-        """One modality's candidates -> its measurement and confidence terms."""
+        """One modality's candidates -> its measurement and confidence terms (:meth:`_choose`)."""
+        cand = self._candidates(m, frame, lost)
+        return self._choose(m, cand, lost), cand
+
+    def _candidates(self, m, frame, lost):
+        """One modality's surface this frame, reduced to its candidates: a dict of the peaks (surface
+        coordinates and value), their input-pixel positions ``pos`` (K, 2), their ``z`` (K,), the
+        window statistics each is judged by, the squared Mahalanobis distances ``d2`` (K,) from the
+        prediction and the matching-grid frame ``work``."""
         p = self.params
         region, win = self._gate_window(m, lost)
         work, surface, first, (ox, oy), mean, std, s, (rx, ry) = self._surface(m, frame, region)
@@ -442,6 +469,13 @@ class AdaptiveFusion:
             ms = [(mean, std)] * len(peaks)
         zs = np.array([(v - mu) / sd if sd > 0 else 0.0 for (_, _, v), (mu, sd) in zip(peaks, ms)])
         d2 = self.motion.mahalanobis2(pos, m.variance)
+        median = float(np.median(work[::4, ::4])) if m.level else None  # for _level_contrast, once a frame
+        return {"peaks": peaks, "pos": pos, "ms": ms, "z": zs, "d2": d2, "work": work, "median": median}
+
+    def _choose(self, m, cand, lost):
+        """A modality's measurement among its candidates (:meth:`_candidates`) and its confidence terms."""
+        p = self.params
+        peaks, pos, ms, zs, d2, work = (cand[k] for k in ("peaks", "pos", "ms", "z", "d2", "work"))
         g = np.exp(-0.5 * np.minimum(d2, 50.0))
         if lost:  # the whole surface; the prior only breaks ties, and every distinct rival counts
             inside = np.ones(len(peaks), bool)
@@ -455,11 +489,11 @@ class AdaptiveFusion:
         terms = dict.fromkeys(TERMS, 0.0)
         info = {"x": float(pos[c, 0]), "y": float(pos[c, 1]), "score": float(peaks[c][2]), "std": ms[c][1],
                 "peak": (float(pos[0, 0]), float(pos[0, 1]), float(peaks[0][2])), "z": float(zs[c]),
-                "innovation": float(d2[c]), "snr_db": float("nan"), "measured": bool(merit[c] > 0)}
+                "innovation": float(d2[c]), "snr_db": float("nan"), "measured": bool(merit[c] > 0), "index": c}
         if not info["measured"]:
             return info, terms, work
         if m.level:
-            snr = self._level_contrast(work, peaks[c][2])
+            snr = self._level_contrast(work, peaks[c][2], cand["median"])
             if snr is None:
                 terms["level"] = 1.0
             else:
@@ -575,6 +609,94 @@ class AdaptiveFusion:
         return out, np.full(n, 1.0 / n), {"mode": "initial", "prediction": (float(x0), float(y0)),
                                           "position_std": 0.0, "scale": 1.0}
 
+    def _restart_own_tracks(self, only_unset=False):
+        for m in self.mods:
+            if not only_unset or m.own is None:
+                m.own = copy.deepcopy(self.motion)
+                m.with_track = True
+
+    def _evidence(self, m, cand, c):
+        """What candidate ``c`` of ``cand`` shows, the motion prior aside: ``level x sharpness x
+        ambiguity`` with every distinct candidate a rival (0 where it makes no claim)."""
+        p = self.params
+        peaks, pos, zs, work = cand["peaks"], cand["pos"], cand["z"], cand["work"]
+        level = 1.0
+        if m.level:
+            snr = self._level_contrast(work, peaks[c][2], cand["median"])
+            if snr is not None:
+                ref = max(m.snr_ref if m.snr_ref is not None else snr, p.empty_contrast_db + 1.0)
+                level = float(np.clip((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db), 0, 1))
+        zref = m.z_ref if m.z_ref is not None else max(zs[c], 1e-6)
+        sharp = float(np.clip(zs[c] / zref, 0, 1)) if zref > 0 else 0.0
+        if level < 0.1 or sharp < 0.1:
+            return 0.0
+        far = np.hypot(*(pos - pos[c]).T) > 0.5 * self.diag
+        r = float(np.max(np.where(far, np.clip(zs, 0, None), 0.0))) / max(float(zs[c]), 1e-12)
+        return level * sharp * float(np.clip((1.0 - r) / (1.0 - p.rival_ratio), 0, 1))
+
+    def _own_opinion(self, m, cand):
+        """Advance ``m``'s own track by one frame and feed it this modality's candidate inside its
+        own gate; returns ``(index of that candidate, its evidence x reliability x its agreement with
+        the own prediction)`` or None."""
+        own = m.own
+        own.predict()
+        if float(np.trace(own.position_cov)) / 2.0 > self.diag ** 2:  # lost on its own: no opinion
+            own.state, own.cov = self.motion.state.copy(), self.motion.cov.copy()
+            return None
+        d2 = own.mahalanobis2(cand["pos"], m.variance)
+        merit = np.where(d2 <= self.gate2, np.clip(cand["z"], 0, None) * np.exp(-0.5 * np.minimum(d2, 50.0)), -1.0)
+        c = int(np.argmax(merit))
+        if merit[c] <= 0:
+            return None
+        e = self._evidence(m, cand, c)
+        if e <= 0:
+            return None
+        own.update(cand["pos"][c], m.variance)
+        return c, e * m.reliability * float(np.exp(-0.5 * min(float(d2[c]), 50.0)))
+
+    def _parting(self, res, cands, opinions):
+        """Settle where a modality's own track parts from the fused track; returns the modality to
+        re-seed the fused track from, or None.
+
+        A modality parts from the track when the candidate its own track follows, inside the fused
+        gate last frame, falls outside it now: the target and the track separated gradually (a
+        jump to a far place, a second source that starts elsewhere, leaves the own gate too and is
+        no parting). At that frame the side that shows more, alone, keeps the track: what each own
+        track's candidate shows without the fused prediction (:meth:`_evidence` x reliability x
+        agreement with its own track's prediction, :meth:`_own_opinion`), since a track that
+        followed one modality's mistake predicts that mistake. If the parting modality shows more
+        (and at least ``reacquire_confidence``), the fused track continues from its own track;
+        otherwise its own track is re-seeded from the fused one.
+        """
+        parting = []
+        for k, (m, op) in enumerate(zip(self.mods, opinions)):
+            inside = op is not None and cands[k]["d2"][op[0]] <= self.gate2
+            if m.with_track and op is not None and not inside:
+                parting.append(k)
+            m.with_track = inside or op is None
+        if not parting:
+            return None
+        j = max(parting, key=lambda k: opinions[k][1])
+        others = [op[1] for k, op in enumerate(opinions)
+                  if k not in parting and op is not None and cands[k]["d2"][op[0]] <= self.gate2]
+        if opinions[j][1] >= self.params.reacquire_confidence and opinions[j][1] > max(others, default=0.0):
+            return j
+        for k in parting:
+            self.mods[k].own = None  # re-seeded from the fused track after this frame's update
+        return None
+
+    def _disagree(self, res, conf):
+        """Whether two measurements with confidence ``conf`` > 0 cannot both be the target: two
+        measurements of one target differ by a 2-D Gaussian of variance ``v_a + v_b`` per axis, and
+        this pair lies outside the gate of that."""
+        live = np.flatnonzero(conf > 0)
+        if len(live) < 2:
+            return False
+        pos = np.array([[i["x"], i["y"]] for i, _, _ in res])
+        var = [m.variance for m in self.mods]
+        worst = max(float(np.sum((pos[a] - pos[b]) ** 2)) / (var[a] + var[b]) for a in live for b in live)
+        return worst > self.gate2
+
     def step(self, frames):
         """Track one frame; returns ``(per-modality (info, terms), weights (N,), explanation)``."""
         p = self.params
@@ -582,24 +704,24 @@ class AdaptiveFusion:
         pred_trace = float(np.trace(self.motion.position_cov))
         pstd = float(math.sqrt(max(pred_trace / 2, 0.0)))
         lost = pstd > self.diag or self.unmeasured >= p.reacquire_after_s * p.fps
-        res = [self._measure(m, f, lost) for m, f in zip(self.mods, frames)]
+        measured = [self._measure(m, f, lost) for m, f in zip(self.mods, frames)]
+        res, cands = [r for r, _ in measured], [c for _, c in measured]
+        opinions = [self._own_opinion(m, c) for m, c in zip(self.mods, cands)]
+        reseed = None if lost else self._parting(res, cands, opinions)
         conf = np.array([float(np.prod([t[k] for k in TERMS])) for _, t, _ in res])
+        if reseed is not None:
+            conf = np.where(np.arange(len(conf)) == reseed, max(conf[reseed], 1e-12), 0.0)
         if lost:  # re-acquisition: only a confident candidate, the reliability record aside
             own = np.array([float(np.prod([t[k] for k in TERMS if k not in ("reliability", "motion")]))
                             for _, t, _ in res])
             conf = np.where(own >= p.reacquire_confidence, own, 0.0)
         mode = "fused"
         pos = np.array([[i["x"], i["y"]] for i, _, _ in res])
-        live = np.flatnonzero(conf > 0)
-        if len(live) > 1:
-            # two measurements of one target differ by a 2-D Gaussian of variance v_a + v_b per axis:
-            # outside the gate they cannot both be the target
-            var = [m.variance for m in self.mods]
-            worst = max(float(np.sum((pos[a] - pos[b]) ** 2)) / (var[a] + var[b]) for a in live for b in live)
-            if worst > self.gate2:
-                keep = live[np.argmax(conf[live])]
-                conf = np.where(np.arange(len(conf)) == keep, conf, 0.0)
-                mode = "winner"
+        if self._disagree(res, conf):
+            live = np.flatnonzero(conf > 0)
+            keep = live[np.argmax(conf[live])]
+            conf = np.where(np.arange(len(conf)) == keep, conf, 0.0)
+            mode = "winner"
         precision = conf / np.array([m.variance for m in self.mods])
         total = float(precision.sum())
         n = len(self.mods)
@@ -609,10 +731,19 @@ class AdaptiveFusion:
             var = 1.0 / total
             if lost:
                 est = self.motion.reset(z[0], z[1], math.sqrt(var))
+                self._restart_own_tracks()
                 mode = "reacquired"
+            elif reseed is not None:
+                # the fused track continues from the parting modality's own track (position,
+                # velocity and their uncertainty), and every modality's own track from there
+                own = self.mods[reseed].own
+                self.motion.state, self.motion.cov = own.state.copy(), own.cov.copy()
+                est = self.motion.position
+                self._restart_own_tracks()
+                mode = "reseeded"
             else:
                 est = self.motion.update(z, var)
-            confident = conf.max() >= p.reacquire_confidence
+            confident = conf.max() >= p.reacquire_confidence or reseed is not None
             self.unmeasured = 0 if confident else self.unmeasured + 1
         else:
             w = np.full(n, 1.0 / n)
@@ -621,6 +752,7 @@ class AdaptiveFusion:
             self.unmeasured += 1
         est = np.asarray(est, np.float64)
         self.position = est
+        self._restart_own_tracks(only_unset=True)
         for (info, terms, work), m, c in zip(res, self.mods, conf):
             if not info["measured"] or terms["level"] < 0.1 or terms["sharpness"] < 0.1:
                 continue  # silence or no peak: no claim, no verdict on reliability

@@ -94,7 +94,7 @@ def plot_fmv_per_frame(fmv, path):
 
 
 #: Colours of the frames where the adaptive rule did not average its modalities (weights figure).
-MODE_COLOURS = {"winner": "tab:orange", "coast": "tab:gray", "reacquired": "tab:green"}
+MODE_COLOURS = {"winner": "tab:orange", "coast": "tab:gray", "reacquired": "tab:green", "reseeded": "tab:purple"}
 
 
 def plot_weights(weights, names, path, terms=None, modes=None):
@@ -113,7 +113,8 @@ def plot_weights(weights, names, path, terms=None, modes=None):
         their product, the confidence.
     modes : sequence of str ``(T,)``, optional
         Adaptive rule: how each frame's estimate came about; frames decided by one modality
-        (``winner``), coasting on the motion model (``coast``) or re-acquired are shaded.
+        (``winner``), coasting on the motion model (``coast``), re-acquired or re-seeded from one
+        modality's own track (``reseeded``) are shaded.
     """
     from vibrotrack.pipeline.fusion.adaptive import TERMS
 

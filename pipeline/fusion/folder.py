@@ -14,7 +14,7 @@ Writes into ``out``:
   that box), ``M_peak_x, M_peak_y, M_peak_score`` (the raw peak), ``M_std`` (spread of its whole
   surface), ``M_gated`` (paper rule: 1 where the chaotic-movement gate fired; adaptive rule: 1 where
   no candidate of M passed the innovation gate) and ``M_weight`` (its fusion weight). The adaptive
-  rule adds why: ``mode`` (``initial``, ``fused``, ``winner``, ``coast``, ``reacquired``),
+  rule adds why: ``mode`` (``initial``, ``fused``, ``winner``, ``coast``, ``reacquired``, ``reseeded``),
   ``prediction_x, prediction_y`` (the motion model's predicted top-left corner), ``position_std``
   (its uncertainty, px) and ``box_scale``, and per modality the confidence terms ``M_level,
   M_sharpness, M_ambiguity, M_motion, M_reliability`` (each in [0, 1]), their product

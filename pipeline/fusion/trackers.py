@@ -195,7 +195,8 @@ class FusionStep:
     Under the adaptive rule ``prediction`` is the motion model's predicted top-left ``(x, y)`` and
     ``explanation`` says how the estimate came about: ``mode`` (``initial``, ``fused``, ``winner``
     when disagreeing modalities were not averaged, ``coast`` when no modality was trusted,
-    ``reacquired``), ``position_std`` (pixels) and the box ``scale``; both None under the paper's rule.
+    ``reacquired``, ``reseeded`` when the track continued from one modality's own track where the
+    two parted), ``position_std`` (pixels) and the box ``scale``; both None under the paper's rule.
     """
 
     frame: int

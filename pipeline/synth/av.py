@@ -24,7 +24,9 @@ The scenes (all coordinates in the camera's frame: x right, y down, z forward, m
 ``av-motorbike``
     a small motorbike about 50 m away on a road seen from a terrace, behind swaying trees, with
     distant highway traffic (broadband sources in the upper part of the image), wind (strong
-    low-frequency noise, uncorrelated between microphones) and a ground reflection.
+    low-frequency noise, uncorrelated between microphones) and a ground reflection. No tree hides the
+    bike in the first frame, where a tracker is started (``scene.trees_redrawn`` counts the draws
+    that did).
 
 Sound propagation is Acoular's: every source is an ``acoular.MovingPointSource`` on the true
 trajectory (a table-driven ``Trajectory``: linear interpolation of a dense path, much cheaper than
@@ -470,13 +472,20 @@ def _scene_motorbike(rng, cam, tv, dense_t, n, fs):
         cv2.ellipse(img_bg, (x0, y0), (int(rng.uniform(5, 40)), int(rng.uniform(2, 8))), 0, 0, 360,
                     tuple(int(c) for c in rng.uniform([80, 100, 60], [130, 150, 100])), -1)
     bank = _noise_bank(rng, h, w, sigma=5.0)
-    # foreground trees: canopy blobs that sway with the wind
-    trees = []
-    for k in range(6):
-        cx = (k + 0.5) / 6 * w + rng.uniform(-30, 30)
-        cy = rng.uniform(0.35, 0.6) * h
-        trees.append((cx, cy, rng.uniform(0.06, 0.1) * w, rng.uniform(0.12, 0.2) * h, rng.uniform(0, 6),
-                      tuple(int(c) for c in rng.uniform([30, 70, 25], [60, 110, 50]))))
+    sway = 9.0  # largest horizontal canopy displacement, px (the two sines in render, 6 + 3 px)
+
+    def draw_trees():
+        """Six foreground trees ``(x, canopy centre y, canopy half-width, half-height, sway phase,
+        colour)``: canopy blobs that sway with the wind, each on a trunk down to the image's bottom."""
+        trees = []
+        for k in range(6):
+            cx = (k + 0.5) / 6 * w + rng.uniform(-30, 30)
+            cy = rng.uniform(0.35, 0.6) * h
+            trees.append((cx, cy, rng.uniform(0.06, 0.1) * w, rng.uniform(0.12, 0.2) * h, rng.uniform(0, 6),
+                          tuple(int(c) for c in rng.uniform([30, 70, 25], [60, 110, 50]))))
+        return trees
+
+    trees = draw_trees()
     ph = rng.uniform(0, 2 * np.pi, 2)
 
     def path(t):
@@ -489,20 +498,44 @@ def _scene_motorbike(rng, cam, tv, dense_t, n, fs):
     def heading(t):  # direction of travel: sign of dx/dt, the bike turns when it comes back
         return np.cos(2 * np.pi * t / (1.6 * dur) + ph[0])
 
+    def bike(t):
+        """Image position ``(u, v)`` of the bike's reference point, pixels per metre ``f``, heading
+        ``hd`` and its box ``(x0, y0, length, height)`` at time ``t``."""
+        c = path(t)
+        u, v = cam.project(c)
+        f = cam.fx / c[2]
+        hd = float(heading(t))
+        side = abs(hd)  # 1: side view (long), 0: seen from the front (narrow)
+        lw = (0.5 + 1.5 * side) * f  # full length in px
+        hgt = 1.4 * f
+        return u, v, f, hd, (u - lw / 2, v - hgt * 0.6, lw, hgt)
+
+    def hides_target(tree, t):
+        """Whether ``tree`` can stand in front of the bike's box at time ``t``: the canopy's bounding
+        box over its whole sway, or the trunk, overlaps the box (a 2 px margin around it)."""
+        tx, ty, rx, ry = tree[:4]
+        bx, by, bw, bh = bike(t)[4]
+        bx, by, bx1, by1 = bx - 2, by - 2, bx + bw + 2, by + bh + 2
+        parts = [(tx - sway - rx, ty - ry, tx + sway + rx, ty + ry), (tx - 4, ty, tx + 4, h)]
+        return any(a < bx1 and b < by1 and a1 > bx and b1 > by for a, b, a1, b1 in parts)
+
+    # A tracker is started on the target's box in the first frame, so the target must be in view
+    # there: behind a canopy, the first box shows leaves and a visible tracker correctly follows
+    # them. Draw the trees again until none can hide the bike at t = 0 (a seed whose first draw
+    # leaves the bike in view gives the same sequence as without this rule); at most 100 times, so
+    # that an image too small for a clear view still gives a sequence (meta.json counts redraws).
+    redraws = 0
+    while redraws < 100 and any(hides_target(tree, 0.0) for tree in trees):
+        trees = draw_trees()
+        redraws += 1
+
     def render(i, t):
         img = img_bg.copy()
         # traffic on the highway: tiny cars
         for k in range(8):
             u = (k / 8 * w + 60 * t * (1 if k % 2 else -1)) % w
             cv2.rectangle(img, (int(u), hz_v - 2), (int(u) + 3, hz_v), (200, 200, 200) if k % 3 else (180, 40, 40), -1)
-        c = path(t)
-        u, v = cam.project(c)
-        f = cam.fx / c[2]
-        hd = float(heading(t))
-        side = abs(hd)  # 1: side view (long), 0: seen from the front (narrow)
-        lw = (0.5 + 1.5 * side) * f  # half... full length in px
-        hgt = 1.4 * f
-        x0, y0 = u - lw / 2, v - hgt * 0.6
+        u, v, f, hd, (x0, y0, lw, hgt) = bike(t)
         pts = np.array([[x0, v + 0.4 * hgt * 0.5], [x0 + lw, v + 0.4 * hgt * 0.5], [x0 + lw * 0.8, v - 0.1 * hgt],
                         [x0 + lw * 0.2, v - 0.1 * hgt]])
         cv2.fillPoly(img, [np.round(pts * 8).astype(np.int32)], (30, 30, 35), cv2.LINE_AA, 3)
@@ -529,7 +562,8 @@ def _scene_motorbike(rng, cam, tv, dense_t, n, fs):
         pk = np.stack([x0 + vel * dense_t, np.full_like(dense_t, height - 0.5), np.full_like(dense_t, 500.0)], -1)
         sources.append(_Source(f"highway vehicle {k}", dense_t, pk, _bandnoise(rng, n, fs, 100, 5000), 180.0))
     info = {"camera_height_m": height, "road_distance_m": road_z, "highway_distance_m": 500.0,
-            "target": "motorbike", "wind": "low-frequency noise uncorrelated between microphones"}
+            "target": "motorbike", "wind": "low-frequency noise uncorrelated between microphones",
+            "trees_redrawn": redraws}
     return render, sources, info, road_z, (2000.0, 6000.0)
 
 

@@ -15,6 +15,10 @@ path about 3 m in front of a camera with a microphone array around it, before a 
     a perfect visible look-alike of the target (silent) crosses its path;
 ``occlusion``
     an opaque panel nearer the camera hides the target for about a third of the sequence;
+``decoy``
+    a perfect visible look-alike of the target (silent) stands still in the target's path, nearer
+    the camera: the target passes behind it, and for a while the video shows the look-alike where
+    the target was (the trap a tree trunk sets a template of a dark motorbike);
 ``approach``
     the target comes towards the camera: its box grows by 1.4;
 ``calibration``
@@ -40,7 +44,7 @@ from vibrotrack.pipeline.errors import InputError
 
 __all__ = ["CONDITIONS", "make_stress_sequence"]
 
-CONDITIONS = ("pauses", "second-source", "crossing", "occlusion", "approach", "calibration")
+CONDITIONS = ("pauses", "second-source", "crossing", "occlusion", "decoy", "approach", "calibration")
 
 _BAND = (1500.0, 5000.0)
 _TARGET_SIZE = (0.30, 0.24)  # metres
@@ -209,6 +213,20 @@ def make_stress_sequence(condition, out_dir, seed=0, *, size=(320, 240), duratio
     boxes = np.empty((n_vis, 4))
     occ_t = (rng.uniform(0.25, 0.4) * duration, 0.33 * duration)  # start, length
     cross_t = rng.uniform(0.35, 0.55) * duration  # when the look-alike passes the target
+    if condition == "decoy":
+        # the target starts in view (a tracker is started on it) and leaves the look-alike before the
+        # end, a quarter of its width clear of it: draw the path again until it does (at most 100 times)
+        def clear(t):
+            a, b = box_of(target_path(t)), box_of(target_path(cross_t))
+            pad = 0.25 * a[2]
+            return (a[0] + a[2] + pad <= b[0] or b[0] + b[2] + pad <= a[0] or
+                    a[1] + a[3] + pad <= b[1] or b[1] + b[3] + pad <= a[1])
+
+        for _ in range(100):
+            if clear(0.0) and clear(tv[-1]):
+                break
+            ph = rng.uniform(0, 2 * np.pi, 4)
+            cross_t = rng.uniform(0.35, 0.55) * duration
     for i, t in enumerate(tv):
         img = bg.copy()
         c = target_path(t)
@@ -217,6 +235,8 @@ def make_stress_sequence(condition, out_dir, seed=0, *, size=(320, 240), duratio
             cc = target_path(cross_t) + np.array([(t - cross_t) * 1.2, 0.04 * np.sign(ph[2] - np.pi), 0.0])
             _paste(img, tex, box_of(cc))
         _paste(img, tex, boxes[i])
+        if condition == "decoy":  # where the target is at cross_t, drawn over it
+            _paste(img, tex, box_of(target_path(cross_t)))
         if condition == "occlusion" and occ_t[0] <= t < occ_t[0] + occ_t[1]:
             b = boxes[i]
             pad = 0.25 * b[2]

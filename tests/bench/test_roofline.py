@@ -83,6 +83,26 @@ def test_performance_page_has_the_roofline():
     assert row["fraction"] == pytest.approx(256 * 512 * 512 / 0.1 / min(8e9 / row["bytes"], 100e9 / row["ops"]))
 
 
+def test_merged_runs_take_each_suites_limits_from_its_own_run():
+    """Two runs on one host measured its bandwidth differently: each suite's fraction is of the limits
+    measured beside it, not of the other run's."""
+    ours = _record(median_s=0.1, items=256)
+    other = {**HOST, "memory_bandwidth_all_cores_gbs": 4.0, "vector_peak_gflops": 50.0}
+    docs = [{"suite": "fusion", "machine": {"arch": "cpu", "device": "Test CPU", "host": other, "cpu": "Test CPU"},
+             "results": [_record(suite="fusion", kernel="FusionTracker")]},
+            {"suite": "vibration", "machine": {"arch": "cpu", "device": "Test CPU", "host": HOST, "cpu": "Test CPU"},
+             "results": [ours]}]
+    run_doc = {"created": "2026-01-01T00:00:00Z", "command": "vibrotrack bench", "archs": ["cpu"],
+               "suites": ["vibration", "fusion"], "quick": False, "host": {"platform": "Linux"}, "errors": [],
+               "notes": [], "documents": docs}
+    page = report.render_performance_page(run_doc)
+    assert page.count("### Roofline") == 1
+    assert "memory 8 GB/s" in page and "memory 4 GB/s" not in page  # the fusion suite declares no work
+    (row,) = roofline.roofline_rows([ours], HOST)
+    line = next(ln for ln in page.splitlines() if ln.startswith("| vibration | VibrationFeature | 512x512"))
+    assert f"| {100 * row['fraction']:.3g} % |" in line
+
+
 def test_declared_state_is_the_kernels_state(taichi_arch):
     if taichi_arch != "cpu":
         pytest.skip("the fused kernel's state layout is the CPU path's")

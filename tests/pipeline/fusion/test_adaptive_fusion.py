@@ -175,6 +175,44 @@ def test_lost_track_is_reacquired_elsewhere():
 
 
 
+def _background_lock_streams(T=30, seed=0, speed=(2.5, 1.0), bw=24, bh=18, tw=8, th=6):
+    """A small target (``tw x th``) crossing a static, strongly structured background inside a
+    box (``bw x bh``) that is mostly background: the first frame's template fits the background it
+    started on better than the target that moved on. The sound follows the target."""
+    h, w = 72, 120
+    r = np.random.default_rng(seed)
+    bg = np.repeat(np.repeat(r.integers(0, 255, (h // 6, w // 6, 3)), 6, 0), 6, 1).astype(np.uint8)
+    tex = r.integers(60, 255, (th, tw, 3)).astype(np.uint8)
+    vis = np.empty((T, h, w, 3), np.uint8)
+    ac = (0.02 * r.random((T, h, w))).astype(np.float32)
+    yy, xx = np.mgrid[:h, :w]
+    truth = []
+    for t in range(T):
+        cx, cy = 30 + speed[0] * t, 30 + speed[1] * t
+        x0, y0 = int(round(cx - tw / 2)), int(round(cy - th / 2))
+        vis[t] = np.clip(bg.astype(int) + r.integers(-6, 7, bg.shape), 0, 255)
+        vis[t, y0:y0 + th, x0:x0 + tw] = tex
+        truth.append((cx - bw / 2, cy - bh / 2, bw, bh))
+        ac[t] += np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * 4.0 ** 2))
+    return {"visible": vis, "acoustic": ac}, np.array(truth, np.float64)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_track_continues_from_the_modality_that_kept_the_target(seed):
+    """The template sticks to the background while the target and its sound move on: where the
+    acoustic's own track leaves the fused gate, it shows more than the video's (whose template fits
+    the background worse than it fitted the first frame), and the track continues from it."""
+    streams, truth = _background_lock_streams(seed=seed)
+    steps, boxes = _run(_adaptive(streams, truth), streams)
+    modes = [s.explanation["mode"] for s in steps]
+    assert "reseeded" in modes, modes
+    err = _err(boxes, truth)
+    assert err[-10:].max() <= 3.0, (np.round(err, 1), modes)
+    # the video alone stays on the background: the fusion is better than its best-looking input
+    video = np.array([[s.modalities[0].x, s.modalities[0].y] for s in steps])
+    assert np.hypot(*(video[:8] - truth[:8, :2]).T).max() > 10.0
+
+
 def test_window_of_the_surface_equals_that_part_of_the_whole_surface():
     from vibrotrack.pipeline.fusion.trackers import TemplateTracker
 
@@ -270,7 +308,7 @@ def _stress(condition, tmp_path, seed):
     return load_sequence(tmp_path / condition)
 
 
-@pytest.mark.parametrize("condition", ["pauses", "second-source", "crossing", "occlusion", "approach",
+@pytest.mark.parametrize("condition", ["pauses", "second-source", "crossing", "occlusion", "decoy", "approach",
                                        "calibration"])
 def test_stress_condition_adaptive_not_worse_than_best_modality(condition, tmp_path):
     from vibrotrack.pipeline.fusion.evaluate import track_sequence

@@ -105,3 +105,17 @@ def test_speaker_is_in_view_in_the_first_frame(tmp_path, arch, seed):
     colour = vis[0, v - 1:v + 2, u - 1:u + 2].reshape(-1, 3).mean(axis=0)
     shirts = np.array([(40, 80, 160), (160, 50, 50), (60, 130, 60), (120, 100, 40)], float)
     assert int(np.argmin(np.linalg.norm(shirts - colour, axis=1))) == 0, colour
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_motorbike_is_in_view_in_the_first_frame(tmp_path, arch, seed):
+    """A tracker starts on the first frame's box, so no tree may hide the bike there: the box holds
+    the rider's red. At 320 x 240, seeds 2 and 3 first drew trees whose canopy or trunk covered the
+    whole bike at t = 0 (not one red pixel in the box)."""
+    res = make_av_sequence("av-motorbike", tmp_path, seed=seed, quick=True, size=(320, 240), duration=0.25)
+    assert res["meta"]["scene"]["trees_redrawn"] >= 1
+    vis = np.load(res["paths"]["visible"]).astype(int)
+    x, y, w, h = read_boxes(tmp_path / "groundtruth.txt")[0]
+    box = vis[0, int(y):int(np.ceil(y + h)), int(x):int(np.ceil(x + w))]
+    rider = (box[..., 0] - box[..., 1]) > 60  # (150, 30, 30) against green leaves and a brown trunk
+    assert rider.sum() >= 5, rider.sum()
