@@ -43,7 +43,7 @@ from vibrotrack.pipeline.experiments.fusion import exp_av
 from vibrotrack.pipeline.experiments.fusion_goals import exp_fusion_goals
 from vibrotrack.pipeline.experiments.multicopter import (appearance_trackers, exp_multicopter_people,
                                                          exp_multicopter_trees)
-from vibrotrack.pipeline.experiments.report import clean_json, log, merge_previous, to_json, write_report
+from vibrotrack.pipeline.experiments.report import clean_json, log, merge_previous, previous_report, to_json, write_report
 from vibrotrack.pipeline.experiments.vibration import (exp_brightness, exp_defocus, exp_moving_background,
                                                        exp_moving_fan, exp_orientation, exp_rotation, exp_scale)
 
@@ -105,7 +105,8 @@ def run_experiments(cfg, out, only=None):
 
     Writes ``out/REPORT.md``, the figures (PNG), ``experiments.json`` and one CSV per experiment.
     With ``only``, the other experiments of a report already in ``out`` with the same
-    configuration are kept.
+    configuration are kept; a report there of another configuration is never replaced by a partial
+    run (InputError before anything runs).
 
     Parameters
     ----------
@@ -125,13 +126,22 @@ def run_experiments(cfg, out, only=None):
     Raises
     ------
     InputError
-        An unknown experiment name.
+        An unknown experiment name, or with ``only`` a report of another configuration in ``out``.
     """
     names = list(EXPERIMENTS) if not only else list(only)
     bad = [n for n in names if n not in EXPERIMENTS]
     if bad:
         raise InputError(f"unknown experiment(s) {', '.join(bad)}; choose from {', '.join(EXPERIMENTS)}")
     out = Path(out)
+    if only:
+        # a partial run merges into the report already there; one of another configuration would be
+        # replaced by this run's few sections, so it is refused before anything runs
+        prev, differs = previous_report(out, cfg)
+        lost = [n for n in (prev or {}).get("results", {}) if n not in names]
+        if differs is not None and lost:
+            raise InputError(f"{out / 'experiments.json'}: its report ({', '.join(lost)}) was made with another "
+                             f"configuration (field {differs}: {prev.get('config', {}).get(differs)!r}, here "
+                             f"{clean_json(asdict(cfg))[differs]!r}); run every experiment, or give another --out")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     results, timings = {}, {}

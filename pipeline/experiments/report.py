@@ -17,7 +17,7 @@ import numpy as np
 from vibrotrack.pipeline.experiments.config import FILTER_ORDER, PAPER
 
 __all__ = ["HEADINGS", "log", "fmt", "md_table", "finite_range", "clean_json", "to_json", "write_csv",
-           "merge_previous", "write_report"]
+           "merge_previous", "previous_report", "write_report"]
 
 #: Report section heading of each experiment.
 HEADINGS = {
@@ -126,6 +126,22 @@ def _report_sections(path):
     return {k: "\n".join(v).strip() for k, v in sections.items()}
 
 
+def previous_report(out, cfg):
+    """The report already in ``out``: ``(its experiments.json, the first configuration field that
+    differs from ``cfg`` or None)``; ``(None, None)`` where there is none or it cannot be read."""
+    prev_path = Path(out) / "experiments.json"
+    if not prev_path.exists():
+        return None, None
+    try:
+        prev = json.loads(prev_path.read_text())
+    except (OSError, ValueError):
+        return None, None
+    mine = clean_json(asdict(cfg))
+    theirs = prev.get("config", {})
+    differs = next((k for k in mine if theirs.get(k) != mine[k]), None)
+    return prev, differs
+
+
 def merge_previous(out, cfg, names, results, timings):
     """Keep the other experiments of a report already in ``out``, so that one experiment can be rerun.
 
@@ -147,16 +163,10 @@ def merge_previous(out, cfg, names, results, timings):
         In report order: this run's experiments, and the previous report's others (their numbers,
         sections, figures and timings).
     """
-    prev_path = out / "experiments.json"
-    if not prev_path.exists():
+    prev, differs = previous_report(out, cfg)
+    if prev is None:
         return results, timings
-    try:
-        prev = json.loads(prev_path.read_text())
-    except (OSError, ValueError):
-        return results, timings
-    mine = clean_json(asdict(cfg))
-    theirs = {k: prev.get("config", {}).get(k) for k in mine}
-    if theirs != mine:
+    if differs is not None:
         log("the report already in the output folder has another configuration: not merged")
         return results, timings
     sections = _report_sections(out / "REPORT.md") if (out / "REPORT.md").exists() else {}

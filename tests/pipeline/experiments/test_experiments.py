@@ -137,6 +137,17 @@ def test_cli_rejects_bad_input(capsys):
         ex.run_experiments(_micro(), "/tmp/unused-experiments-out", only=["nope"])
 
 
+def test_a_partial_run_never_replaces_a_report_of_another_configuration(micro_run, tmp_path):
+    out, _ = micro_run
+    for name in ("experiments.json", "REPORT.md"):
+        (tmp_path / name).write_bytes((out / name).read_bytes())
+    before = (tmp_path / "REPORT.md").read_bytes()
+    with pytest.raises(InputError, match=r"experiments\.json: its report \(multicopter-trees, av\) was made "
+                                         r"with another configuration \(field seed: 0, here 1\)"):
+        ex.run_experiments(replace(_micro(), seed=1), tmp_path, only=["rotation"])
+    assert (tmp_path / "REPORT.md").read_bytes() == before
+
+
 def test_av_reports_the_adaptive_rule_beside_the_paper_rule(micro_run):
     out, results = micro_run
     res = results["av"]["results"]["av-drone"]
