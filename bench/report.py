@@ -388,12 +388,14 @@ def _measured(value, unit):
     return f"{value:g} {unit}" if value else "not measured"
 
 
-def _roofline_section(rows, host, heading=True):
+def _roofline_section(rows, host, heading=True, caption=None):
     """The host's roofline over every suite's records (empty when no suite declares its work); with
-    ``heading`` False, the table alone."""
+    ``heading`` False, the table alone; ``caption``, a line before the table."""
     table = roofline_table(rows, host, skip_params=("fs", "f0", "half_width"))
     if not table:
         return []
+    if caption:
+        table = f"{caption}\n\n{table}"
     if not heading:
         return [table, ""]
     return ["### Roofline", "",
@@ -463,10 +465,10 @@ def render_performance_page(run_doc, source=None, rel_to=None):
             by_limits.setdefault(limits(fp), (fp, []))[1].append(doc)
         shown = False
         for fp, docs in by_limits.values():
-            section = _roofline_section(flat_records({**sub, "documents": docs}), fp, heading=not shown)
-            if section and len(by_limits) > 1:
-                suites = ", ".join(dict.fromkeys(d["suite"] for d in docs))
-                section[-2] = f"Suites {suites}, against the limits measured in their run:\n\n" + section[-2]
+            suites = ", ".join(dict.fromkeys(d["suite"] for d in docs))
+            caption = f"Suites {suites}, against the limits measured in their run:" if len(by_limits) > 1 else None
+            section = _roofline_section(flat_records({**sub, "documents": docs}), fp, heading=not shown,
+                                        caption=caption)
             out += section
             shown = shown or bool(section)
         for suite in sub["suites"]:

@@ -474,7 +474,6 @@ class AdaptiveFusion:
 
     def _choose(self, m, cand, lost):
         """A modality's measurement among its candidates (:meth:`_candidates`) and its confidence terms."""
-        p = self.params
         peaks, pos, ms, zs, d2, work = (cand[k] for k in ("peaks", "pos", "ms", "z", "d2", "work"))
         g = np.exp(-0.5 * np.minimum(d2, 50.0))
         if lost:  # the whole surface; the prior only breaks ties, and every distinct rival counts
@@ -492,22 +491,10 @@ class AdaptiveFusion:
                 "innovation": float(d2[c]), "snr_db": float("nan"), "measured": bool(merit[c] > 0), "index": c}
         if not info["measured"]:
             return info, terms, work
-        if m.level:
-            snr = self._level_contrast(work, peaks[c][2], cand["median"])
-            if snr is None:
-                terms["level"] = 1.0
-            else:
-                info["snr_db"] = snr
-                ref = max(m.snr_ref if m.snr_ref is not None else snr, p.empty_contrast_db + 1.0)
-                terms["level"] = float(np.clip((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db), 0, 1))
-        else:
-            terms["level"] = 1.0
-        zref = m.z_ref if m.z_ref is not None else max(zs[c], 1e-6)
-        terms["sharpness"] = float(np.clip(zs[c] / zref, 0, 1)) if zref > 0 else 0.0
-        far = np.hypot(*(pos - pos[c]).T) > 0.5 * self.diag
-        rival = float(np.max(np.where(far & inside, np.clip(zs, 0, None) * g_rival, 0.0)))
-        r = rival / (np.clip(zs[c], 0, None) * g_rival[c])
-        terms["ambiguity"] = float(np.clip((1.0 - r) / (1.0 - p.rival_ratio), 0, 1))
+        snr, terms["level"], terms["sharpness"] = self._level_and_sharpness(m, cand, c)
+        if snr is not None:
+            info["snr_db"] = snr
+        terms["ambiguity"] = self._ambiguity(cand, c, inside, g_rival)
         terms["motion"] = float(g[c])
         terms["reliability"] = float(m.reliability)
         return info, terms, work
@@ -615,24 +602,37 @@ class AdaptiveFusion:
                 m.own = copy.deepcopy(self.motion)
                 m.with_track = True
 
-    def _evidence(self, m, cand, c):
-        """What candidate ``c`` of ``cand`` shows, the motion prior aside: ``level x sharpness x
-        ambiguity`` with every distinct candidate a rival (0 where it makes no claim)."""
+    def _level_and_sharpness(self, m, cand, c):
+        """``(contrast dB or None, level term, sharpness term)`` of candidate ``c`` of ``cand``: the
+        contrast mapped from ``empty_contrast_db`` (0) to the modality's reference (1), level 1 for an
+        appearance modality or a map without a positive median; ``z`` over the reference ``z``."""
         p = self.params
-        peaks, pos, zs, work = cand["peaks"], cand["pos"], cand["z"], cand["work"]
-        level = 1.0
+        snr, level = None, 1.0
         if m.level:
-            snr = self._level_contrast(work, peaks[c][2], cand["median"])
+            snr = self._level_contrast(cand["work"], cand["peaks"][c][2], cand["median"])
             if snr is not None:
                 ref = max(m.snr_ref if m.snr_ref is not None else snr, p.empty_contrast_db + 1.0)
                 level = float(np.clip((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db), 0, 1))
-        zref = m.z_ref if m.z_ref is not None else max(zs[c], 1e-6)
-        sharp = float(np.clip(zs[c] / zref, 0, 1)) if zref > 0 else 0.0
+        z = cand["z"][c]
+        zref = m.z_ref if m.z_ref is not None else max(z, 1e-6)
+        return snr, level, float(np.clip(z / zref, 0, 1)) if zref > 0 else 0.0
+
+    def _ambiguity(self, cand, c, rivals, weight):
+        """The ambiguity term of candidate ``c``: the best distinct competitor (farther than half the box
+        diagonal, among ``rivals`` (K,) bool) against it, each ``z`` times its ``weight`` (K,)."""
+        zs, pos = np.clip(cand["z"], 0, None), cand["pos"]
+        far = np.hypot(*(pos - pos[c]).T) > 0.5 * self.diag
+        r = float(np.max(np.where(far & rivals, zs * weight, 0.0))) / (zs[c] * weight[c])
+        return float(np.clip((1.0 - r) / (1.0 - self.params.rival_ratio), 0, 1))
+
+    def _evidence(self, m, cand, c):
+        """What candidate ``c`` of ``cand`` shows, the motion prior aside: ``level x sharpness x
+        ambiguity`` with every distinct candidate a rival (0 where it makes no claim)."""
+        _, level, sharp = self._level_and_sharpness(m, cand, c)
         if level < 0.1 or sharp < 0.1:
             return 0.0
-        far = np.hypot(*(pos - pos[c]).T) > 0.5 * self.diag
-        r = float(np.max(np.where(far, np.clip(zs, 0, None), 0.0))) / max(float(zs[c]), 1e-12)
-        return level * sharp * float(np.clip((1.0 - r) / (1.0 - p.rival_ratio), 0, 1))
+        every = np.ones(len(cand["z"]))
+        return level * sharp * self._ambiguity(cand, c, every.astype(bool), every)
 
     def _own_opinion(self, m, cand):
         """Advance ``m``'s own track by one frame and feed it this modality's candidate inside its
@@ -685,18 +685,6 @@ class AdaptiveFusion:
             self.mods[k].own = None  # re-seeded from the fused track after this frame's update
         return None
 
-    def _disagree(self, res, conf):
-        """Whether two measurements with confidence ``conf`` > 0 cannot both be the target: two
-        measurements of one target differ by a 2-D Gaussian of variance ``v_a + v_b`` per axis, and
-        this pair lies outside the gate of that."""
-        live = np.flatnonzero(conf > 0)
-        if len(live) < 2:
-            return False
-        pos = np.array([[i["x"], i["y"]] for i, _, _ in res])
-        var = [m.variance for m in self.mods]
-        worst = max(float(np.sum((pos[a] - pos[b]) ** 2)) / (var[a] + var[b]) for a in live for b in live)
-        return worst > self.gate2
-
     def step(self, frames):
         """Track one frame; returns ``(per-modality (info, terms), weights (N,), explanation)``."""
         p = self.params
@@ -709,7 +697,7 @@ class AdaptiveFusion:
         opinions = [self._own_opinion(m, c) for m, c in zip(self.mods, cands)]
         reseed = None if lost else self._parting(res, cands, opinions)
         conf = np.array([float(np.prod([t[k] for k in TERMS])) for _, t, _ in res])
-        if reseed is not None:
+        if reseed is not None:  # the parting modality alone, weight 1 (its state replaces the update below)
             conf = np.where(np.arange(len(conf)) == reseed, max(conf[reseed], 1e-12), 0.0)
         if lost:  # re-acquisition: only a confident candidate, the reliability record aside
             own = np.array([float(np.prod([t[k] for k in TERMS if k not in ("reliability", "motion")]))
@@ -717,11 +705,16 @@ class AdaptiveFusion:
             conf = np.where(own >= p.reacquire_confidence, own, 0.0)
         mode = "fused"
         pos = np.array([[i["x"], i["y"]] for i, _, _ in res])
-        if self._disagree(res, conf):
-            live = np.flatnonzero(conf > 0)
-            keep = live[np.argmax(conf[live])]
-            conf = np.where(np.arange(len(conf)) == keep, conf, 0.0)
-            mode = "winner"
+        live = np.flatnonzero(conf > 0)
+        if len(live) > 1:
+            # two measurements of one target differ by a 2-D Gaussian of variance v_a + v_b per axis:
+            # outside the gate they cannot both be the target
+            var = [m.variance for m in self.mods]
+            worst = max(float(np.sum((pos[a] - pos[b]) ** 2)) / (var[a] + var[b]) for a in live for b in live)
+            if worst > self.gate2:
+                keep = live[np.argmax(conf[live])]
+                conf = np.where(np.arange(len(conf)) == keep, conf, 0.0)
+                mode = "winner"
         precision = conf / np.array([m.variance for m in self.mods])
         total = float(precision.sum())
         n = len(self.mods)

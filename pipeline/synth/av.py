@@ -48,7 +48,7 @@ import numpy as np
 from vibrotrack.pipeline.acoustic.imaging import PinholeCamera, default_geometry, focus_grid, iit_like_geometry, read_geometry, write_geometry
 from vibrotrack.pipeline.errors import InputError
 
-__all__ = ["KINDS", "make_av_sequence", "simulate_array"]
+__all__ = ["KINDS", "make_av_sequence", "rects_overlap", "simulate_array"]
 
 KINDS = ("av-drone", "av-speaker", "av-motorbike")
 
@@ -248,6 +248,11 @@ def _add_noise(frame, bank, i):
     return np.clip(frame.astype(np.int16) + bank[i % len(bank)], 0, 255).astype(np.uint8)
 
 
+def rects_overlap(a, b):
+    """Whether rectangles ``a`` and ``b``, each ``(x0, y0, x1, y1)``, overlap (touching is not)."""
+    return a[0] < b[2] and a[1] < b[3] and a[2] > b[0] and a[3] > b[1]
+
+
 def _box_of(pts2d):
     x0, y0 = pts2d.min(0)
     x1, y1 = pts2d.max(0)
@@ -410,7 +415,7 @@ def _scene_speaker(rng, cam, tv, dense_t, n, fs):
         hw, hh, m = 0.085 * f / c[2], 0.115 * f / c[2], f / c[2]
         parts = [(u - hw, v - hh, u + hw, v + hh),  # head; torso ellipse: centre v + hh + 0.45 m, axes 0.2 m, 0.42 m
                  (u - 0.2 * m, v + hh + 0.03 * m, u + 0.2 * m, v + hh + 0.87 * m)]
-        return any(a < u0 + hw0 and b < v0 + hh0 and a1 > u0 - hw0 and b1 > v0 - hh0 for a, b, a1, b1 in parts)
+        return any(rects_overlap(part, (u0 - hw0, v0 - hh0, u0 + hw0, v0 + hh0)) for part in parts)
 
     # A tracker is started on the target's box in the first frame, so the target must be in view
     # there: with someone in front of it, the first box shows that person and a visible tracker
@@ -515,9 +520,8 @@ def _scene_motorbike(rng, cam, tv, dense_t, n, fs):
         box over its whole sway, or the trunk, overlaps the box (a 2 px margin around it)."""
         tx, ty, rx, ry = tree[:4]
         bx, by, bw, bh = bike(t)[4]
-        bx, by, bx1, by1 = bx - 2, by - 2, bx + bw + 2, by + bh + 2
         parts = [(tx - sway - rx, ty - ry, tx + sway + rx, ty + ry), (tx - 4, ty, tx + 4, h)]
-        return any(a < bx1 and b < by1 and a1 > bx and b1 > by for a, b, a1, b1 in parts)
+        return any(rects_overlap(part, (bx - 2, by - 2, bx + bw + 2, by + bh + 2)) for part in parts)
 
     # A tracker is started on the target's box in the first frame, so the target must be in view
     # there: behind a canopy, the first box shows leaves and a visible tracker correctly follows

@@ -219,14 +219,15 @@ def make_stress_sequence(condition, out_dir, seed=0, *, size=(320, 240), duratio
         def clear(t):
             a, b = box_of(target_path(t)), box_of(target_path(cross_t))
             pad = 0.25 * a[2]
-            return (a[0] + a[2] + pad <= b[0] or b[0] + b[2] + pad <= a[0] or
-                    a[1] + a[3] + pad <= b[1] or b[1] + b[3] + pad <= a[1])
+            return not av.rects_overlap((a[0] - pad, a[1] - pad, a[0] + a[2] + pad, a[1] + a[3] + pad),
+                                        (b[0], b[1], b[0] + b[2], b[1] + b[3]))
 
         for _ in range(100):
             if clear(0.0) and clear(tv[-1]):
                 break
             ph = rng.uniform(0, 2 * np.pi, 4)
             cross_t = rng.uniform(0.35, 0.55) * duration
+        decoy = box_of(target_path(cross_t))  # where the target is at cross_t, drawn over it
     for i, t in enumerate(tv):
         img = bg.copy()
         c = target_path(t)
@@ -235,8 +236,8 @@ def make_stress_sequence(condition, out_dir, seed=0, *, size=(320, 240), duratio
             cc = target_path(cross_t) + np.array([(t - cross_t) * 1.2, 0.04 * np.sign(ph[2] - np.pi), 0.0])
             _paste(img, tex, box_of(cc))
         _paste(img, tex, boxes[i])
-        if condition == "decoy":  # where the target is at cross_t, drawn over it
-            _paste(img, tex, box_of(target_path(cross_t)))
+        if condition == "decoy":
+            _paste(img, tex, decoy)
         if condition == "occlusion" and occ_t[0] <= t < occ_t[0] + occ_t[1]:
             b = boxes[i]
             pad = 0.25 * b[2]
