@@ -180,7 +180,8 @@ def _sequence_files(out, kind, res, n, adaptive_steps=None):
     if adaptive_steps:
         plot_weights(np.array([s.weights for s in adaptive_steps]), [m.name for m in adaptive_steps[0].modalities],
                      out / f"av_{base}_adaptive_weights.png", terms=weight_terms(adaptive_steps),
-                     modes=[s.explanation["mode"] for s in adaptive_steps])
+                     modes=[s.explanation["mode"] for s in adaptive_steps],
+                     rival=[s.explanation["rival_evidence"] for s in adaptive_steps])
         figs.append(f"av_{base}_adaptive_weights.png")
     return figs
 

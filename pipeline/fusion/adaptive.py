@@ -72,6 +72,17 @@ track continues from its own track (mode ``reseeded``); otherwise its own track 
 fused one. A template that stuck to the background or to an occluder while the sound moved on with
 the target is left this way.
 
+Contest: one frame decides a parting, and a fluctuating sound (speech, a weak lobe) often loses it
+even where it is right. A level map's own track that lost, or that is farther than half the box
+diagonal from the fused estimate, therefore stays a rival hypothesis: on every frame it follows a
+candidate of its own, each modality's evidence at both places (level x sharpness of the box there)
+adds ``log((e_rival + f) / (e_fused + f))`` to a cumulative sum kept at or above 0 (Page's test for a
+change), with ``f`` = :attr:`~AdaptiveParameters.evidence_floor`. A video that sees the target's face
+and a look-alike's alike adds nothing; a map that holds the sound at one of them decides. Where the
+sum reaches ``log(contest_odds)``, the fused track continues from the rival (mode ``reseeded``).
+Only level maps' tracks are rivals: a template can fit a silent background better than the target,
+but a source is where the power is.
+
 Template care: the first template is kept as an anchor. An appearance modality's running template
 is updated (rate :attr:`~AdaptiveParameters.template_rate`) only on frames where that modality
 agreed with the fused estimate with confidence >= :attr:`~AdaptiveParameters.update_confidence` and
@@ -164,6 +175,14 @@ class AdaptiveParameters:
         peak is compared with (the ``mean`` and ``std`` of ``z``), so it holds the gate with room
         for rivals; where the gate reaches beyond it, and while the track is lost, the whole frame is
         searched and each candidate is compared with a window of the same size around itself.
+    contest_odds : float
+        Likelihood ratio at which a level map's own track that parted from the fused track is taken
+        to be the target (20: odds of 20 to 1, the evidence of several frames of a modest source).
+    evidence_floor : float
+        The evidence a modality may fail to show at the target while the target is there (through
+        occlusion, a pause of the sound), as a fraction of its typical evidence: no modality's frame
+        counts for more than a factor ``(1 + f) / f`` (0.1: 11, below ``contest_odds``, so that one
+        modality's one frame, an occluded face or a burst of another talker, never decides alone).
     """
 
     fps: float = 25.0
@@ -184,6 +203,8 @@ class AdaptiveParameters:
     scale_step: float = 0.0
     min_measurement_std: float = 0.5
     search_boxes: float = 2.0
+    contest_odds: float = 20.0
+    evidence_floor: float = 0.1
 
     def __post_init__(self):
         positive = ("fps", "acceleration", "max_speed", "velocity_memory_s", "reacquire_after_s", "reference_memory_s", "reliability_memory_s",
@@ -196,6 +217,10 @@ class AdaptiveParameters:
                 raise ValueError(f"adaptive parameter {f.name} must be > 0; got {v!r}")
         if not 0.0 <= self.rival_ratio < 1.0:
             raise ValueError(f"adaptive parameter rival_ratio must be in [0, 1); got {self.rival_ratio!r}")
+        if not self.contest_odds > 1.0:
+            raise ValueError(f"adaptive parameter contest_odds must be > 1; got {self.contest_odds!r}")
+        if not 0.0 < self.evidence_floor <= 1.0:
+            raise ValueError(f"adaptive parameter evidence_floor must be in (0, 1]; got {self.evidence_floor!r}")
         for name in ("reacquire_confidence", "update_confidence", "template_rate", "anchor_weight"):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f"adaptive parameter {name} must be in [0, 1]; got {getattr(self, name)!r}")
@@ -368,6 +393,7 @@ class AdaptiveFusion:
         self.unmeasured = 0  # frames since the last accepted measurement
         self.ref_rate = params.rate(params.reference_memory_s)
         self.rel_rate = params.rate(params.reliability_memory_s)
+        self.contest = None  # [modality index, log likelihood ratio of its own track over the fused one]
 
     # ------------------------------------------------------------ measurements
     @staticmethod
@@ -594,7 +620,7 @@ class AdaptiveFusion:
             out.append((info, terms))
         n = len(self.mods)
         return out, np.full(n, 1.0 / n), {"mode": "initial", "prediction": (float(x0), float(y0)),
-                                          "position_std": 0.0, "scale": 1.0}
+                                          "position_std": 0.0, "scale": 1.0, "rival": -1, "rival_evidence": 0.0}
 
     def _restart_own_tracks(self, only_unset=False):
         for m in self.mods:
@@ -602,17 +628,23 @@ class AdaptiveFusion:
                 m.own = copy.deepcopy(self.motion)
                 m.with_track = True
 
+    def _level_term(self, m, snr):
+        """The level term of a contrast ``snr`` (dB; None: not a power-like map, term 1): linear from
+        ``empty_contrast_db`` (0) to the modality's reference contrast (1)."""
+        if snr is None:
+            return 1.0
+        p = self.params
+        ref = max(m.snr_ref if m.snr_ref is not None else snr, p.empty_contrast_db + 1.0)
+        return float(np.clip((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db), 0, 1))
+
     def _level_and_sharpness(self, m, cand, c):
         """``(contrast dB or None, level term, sharpness term)`` of candidate ``c`` of ``cand``: the
         contrast mapped from ``empty_contrast_db`` (0) to the modality's reference (1), level 1 for an
         appearance modality or a map without a positive median; ``z`` over the reference ``z``."""
-        p = self.params
         snr, level = None, 1.0
         if m.level:
             snr = self._level_contrast(cand["work"], cand["peaks"][c][2], cand["median"])
-            if snr is not None:
-                ref = max(m.snr_ref if m.snr_ref is not None else snr, p.empty_contrast_db + 1.0)
-                level = float(np.clip((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db), 0, 1))
+            level = self._level_term(m, snr)
         z = cand["z"][c]
         zref = m.z_ref if m.z_ref is not None else max(z, 1e-6)
         return snr, level, float(np.clip(z / zref, 0, 1)) if zref > 0 else 0.0
@@ -682,8 +714,82 @@ class AdaptiveFusion:
         if opinions[j][1] >= self.params.reacquire_confidence and opinions[j][1] > max(others, default=0.0):
             return j
         for k in parting:
-            self.mods[k].own = None  # re-seeded from the fused track after this frame's update
+            if not self.mods[k].level:  # a level map's own track stays, the rival of :meth:`_contest`
+                self.mods[k].own = None  # re-seeded from the fused track after this frame's update
         return None
+
+    def _point_evidence(self, m, cand, x, y):
+        """What modality ``m`` shows this frame with the box's top-left at input ``(x, y)``, in
+        ``[0, 1]``: the level x sharpness of :meth:`_level_and_sharpness` for the box there instead of
+        a candidate (level maps: the box mean's contrast and ``z``; appearance: the template's NCC
+        there, its ``z`` over the reference ``z``), ``z`` judged by this frame's search-window
+        statistics. ``cand``: the modality's :meth:`_candidates` this frame."""
+        import cv2
+
+        tr = m.tracker
+        s = tr.scale
+        sh, sw = tr.surface_shape
+        gx = int(min(max(round((x + m.bias[0]) * s), 0), sw - 1))
+        gy = int(min(max(round((y + m.bias[1]) * s), 0), sh - 1))
+        work = cand["work"]
+        patch = work[gy:gy + tr.h, gx:gx + tr.w]
+        level = 1.0
+        if m.level:
+            value = float(patch.mean())
+            level = self._level_term(m, self._level_contrast(work, value, cand["median"]))
+        else:
+            value = float(cv2.matchTemplate(np.ascontiguousarray(patch, np.float32),
+                                            tr.template.astype(np.float32), cv2.TM_CCOEFF_NORMED)[0, 0])
+        mean, std = cand["ms"][0]
+        z = (value - mean) / std if std > 0 else 0.0
+        sharp = float(np.clip(z / m.z_ref, 0, 1)) if m.z_ref and m.z_ref > 0 else 0.0
+        return level * sharp
+
+    def _contest(self, cands, opinions):
+        """One frame of the test between the fused track and a level map's own track that parted from
+        it; returns the modality whose own track the fused track continues from, or None.
+
+        A level map's own track (where the sound is) farther than half the box diagonal from the
+        fused estimate is a rival hypothesis of where the target is. On every frame where that own
+        track follows a candidate of its own, every modality's :meth:`_point_evidence` at both
+        places adds ``log((e_rival + f) / (e_fused + f))`` (``f`` =
+        :attr:`~AdaptiveParameters.evidence_floor`) to a log likelihood ratio kept as Page's
+        cumulative sum (never below 0, so evidence for the fused track in the past does not outweigh a
+        change now). At ``log(contest_odds)`` the rival is the target: the fused track continues from
+        it. The test ends where the two tracks come together again or the own track is lost.
+        """
+        p = self.params
+        est = self.motion.position
+        if self.contest is None:
+            away = [k for k, (m, op) in enumerate(zip(self.mods, opinions))
+                    if m.level and op is not None and m.own is not None and math.hypot(*(m.own.position - est)) > 0.5 * self.diag]
+            if not away:
+                return None
+            self.contest = [max(away, key=lambda k: opinions[k][1]), 0.0]
+        k, llr = self.contest
+        own = self.mods[k].own
+        if own is None or math.hypot(*(own.position - est)) <= 0.5 * self.diag:
+            self.contest = None
+            return None
+        if opinions[k] is None:
+            return None  # the rival is only a prediction this frame: nothing observed
+        f = p.evidence_floor
+        rx, ry = own.position
+        for m, cand in zip(self.mods, cands):
+            llr += math.log((self._point_evidence(m, cand, rx, ry) + f) / (self._point_evidence(m, cand, *est) + f))
+        self.contest[1] = llr = max(llr, 0.0)
+        if llr >= math.log(p.contest_odds):
+            self.contest = None
+            return k
+        return None
+
+    def _continue_from(self, k):
+        """The fused track continues from modality ``k``'s own track (position, velocity and their
+        uncertainty), and every modality's own track from there; returns the new position."""
+        own = self.mods[k].own
+        self.motion.state, self.motion.cov = own.state.copy(), own.cov.copy()
+        self._restart_own_tracks()
+        return self.motion.position
 
     def step(self, frames):
         """Track one frame; returns ``(per-modality (info, terms), weights (N,), explanation)``."""
@@ -727,13 +833,7 @@ class AdaptiveFusion:
                 self._restart_own_tracks()
                 mode = "reacquired"
             elif reseed is not None:
-                # the fused track continues from the parting modality's own track (position,
-                # velocity and their uncertainty), and every modality's own track from there
-                own = self.mods[reseed].own
-                self.motion.state, self.motion.cov = own.state.copy(), own.cov.copy()
-                est = self.motion.position
-                self._restart_own_tracks()
-                mode = "reseeded"
+                est, mode = self._continue_from(reseed), "reseeded"
             else:
                 est = self.motion.update(z, var)
             confident = conf.max() >= p.reacquire_confidence or reseed is not None
@@ -743,6 +843,12 @@ class AdaptiveFusion:
             mode = "coast"
             est = pred
             self.unmeasured += 1
+        if reseed is not None or lost:
+            self.contest = None
+        else:
+            rival = self._contest(cands, opinions)
+            if rival is not None:
+                est, mode = self._continue_from(rival), "reseeded"
         est = np.asarray(est, np.float64)
         self.position = est
         self._restart_own_tracks(only_unset=True)
@@ -774,7 +880,8 @@ class AdaptiveFusion:
                     if p.template_rate > 0:
                         self._update_template(work, m, est[0], est[1])
         expl = {"mode": mode, "prediction": (float(pred[0]), float(pred[1])), "position_std": pstd,
-                "scale": float(self.scale)}
+                "scale": float(self.scale), "rival": -1 if self.contest is None else self.contest[0],
+                "rival_evidence": 0.0 if self.contest is None else float(self.contest[1]) / math.log(p.contest_odds)}
         return [(i, t) for i, t, _ in res], w, expl
 
     def box(self):

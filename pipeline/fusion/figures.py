@@ -97,7 +97,7 @@ def plot_fmv_per_frame(fmv, path):
 MODE_COLOURS = {"winner": "tab:orange", "coast": "tab:gray", "reacquired": "tab:green", "reseeded": "tab:purple"}
 
 
-def plot_weights(weights, names, path, terms=None, modes=None):
+def plot_weights(weights, names, path, terms=None, modes=None, rival=None):
     """Fusion weights over time, and with the adaptive rule why they moved.
 
     Parameters
@@ -115,13 +115,18 @@ def plot_weights(weights, names, path, terms=None, modes=None):
         Adaptive rule: how each frame's estimate came about; frames decided by one modality
         (``winner``), coasting on the motion model (``coast``), re-acquired or re-seeded from one
         modality's own track (``reseeded``) are shaded.
+    rival : sequence of float ``(T,)``, optional
+        Adaptive rule: the share of the evidence a map's own track, away from the fused track, has
+        gathered towards taking it over (``rival_evidence`` of each step's explanation); drawn in a
+        last panel where it is ever above 0.
     """
     from vibrotrack.pipeline.fusion.adaptive import TERMS
 
     plt = _plt()
     w = np.asarray(weights, dtype=np.float64)
     T = w.shape[0]
-    panels = 1 + (len(terms) if terms else 0)
+    rival = None if rival is None or not np.any(np.asarray(rival) > 0) else np.asarray(rival, np.float64)
+    panels = 1 + (len(terms) if terms else 0) + (rival is not None)
     fig, axes = plt.subplots(panels, 1, figsize=(8, 3.2 + 1.9 * (panels - 1)), sharex=True, squeeze=False)
     ax = axes[0, 0]
     ax.stackplot(np.arange(T), w.T, labels=list(names), alpha=0.85)
@@ -147,6 +152,13 @@ def plot_weights(weights, names, path, terms=None, modes=None):
         a.set_ylabel(f"{nm}\nterms")
         a.grid(alpha=0.3)
         a.legend(loc="lower left", fontsize=7, ncol=3)
+    if rival is not None:
+        a = axes[-1, 0]
+        a.plot(np.arange(T), rival, "tab:purple", lw=1.5)
+        a.axhline(1.0, color="tab:purple", ls=":", lw=1)
+        a.set_ylim(0, 1.05)
+        a.set_ylabel("rival track:\nevidence gathered")
+        a.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("frame")
     return _save(fig, path)
 

@@ -16,7 +16,9 @@ Writes into ``out``:
   no candidate of M passed the innovation gate) and ``M_weight`` (its fusion weight). The adaptive
   rule adds why: ``mode`` (``initial``, ``fused``, ``winner``, ``coast``, ``reacquired``, ``reseeded``),
   ``prediction_x, prediction_y`` (the motion model's predicted top-left corner), ``position_std``
-  (its uncertainty, px) and ``box_scale``, and per modality the confidence terms ``M_level,
+  (its uncertainty, px), ``box_scale``, ``rival`` and ``rival_evidence`` (the modality whose own track
+  is tested against the fused one, and the share of the evidence it needs to take over the track
+  that it has gathered: 0 to 1; empty and 0 when none), and per modality the confidence terms ``M_level,
   M_sharpness, M_ambiguity, M_motion, M_reliability`` (each in [0, 1]), their product
   ``M_confidence``, the peak height ``M_z`` (in surface standard deviations), the level contrast
   ``M_snr_db`` (level maps; empty for the video) and ``M_innovation`` (squared Mahalanobis distance
@@ -179,7 +181,7 @@ def write_frames_csv(path, steps, times, fused, start=0):
     modality_names = [m.name for m in steps[0].modalities] if fused else []
     adaptive = fused and steps[0].explanation is not None
     if adaptive:
-        cols += ["mode", "prediction_x", "prediction_y", "position_std", "box_scale"]
+        cols += ["mode", "prediction_x", "prediction_y", "position_std", "box_scale", "rival", "rival_evidence"]
     for m in modality_names:
         cols += [f"{m}_{c}" for c in ("x", "y", "w", "h", "score", "peak_x", "peak_y", "peak_score", "std",
                                        "gated", "weight")]
@@ -194,7 +196,7 @@ def write_frames_csv(path, steps, times, fused, start=0):
             if adaptive:
                 e = s.explanation
                 row += [e["mode"], f"{s.prediction[0]:.3f}", f"{s.prediction[1]:.3f}", f"{e['position_std']:.3f}",
-                        f"{e['scale']:.4f}"]
+                        f"{e['scale']:.4f}", e["rival"], f"{e['rival_evidence']:.3f}"]
             if fused:
                 for m, w in zip(s.modalities, s.weights):
                     row += [f"{m.x:g}", f"{m.y:g}", m.w, m.h, f"{m.score:.6f}", f"{m.peak_x:g}", f"{m.peak_y:g}",
@@ -384,13 +386,14 @@ def _write_figures(out, main, fused, metrics):
 
     written = []
     if fused:
-        terms = modes = None
+        terms = modes = rival = None
         if main[0].explanation is not None:
             from vibrotrack.pipeline.fusion.adaptive import weight_terms
 
             terms, modes = weight_terms(main), [s.explanation["mode"] for s in main]
+            rival = [s.explanation["rival_evidence"] for s in main]
         written.append(ft.plot_weights(np.stack([s.weights for s in main]), [m.name for m in main[0].modalities],
-                                       out / "weights.png", terms=terms, modes=modes))
+                                       out / "weights.png", terms=terms, modes=modes, rival=rival))
     if metrics:
         written.append(ft.plot_error_per_frame({nm: m.rspev for nm, m in metrics.items()}, out / "error_per_frame.png"))
         written.append(ft.plot_fmv_per_frame({nm: m.fmv for nm, m in metrics.items()}, out / "fmv_per_frame.png"))

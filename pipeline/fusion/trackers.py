@@ -196,7 +196,10 @@ class FusionStep:
     ``explanation`` says how the estimate came about: ``mode`` (``initial``, ``fused``, ``winner``
     when disagreeing modalities were not averaged, ``coast`` when no modality was trusted,
     ``reacquired``, ``reseeded`` when the track continued from one modality's own track where the
-    two parted), ``position_std`` (pixels) and the box ``scale``; both None under the paper's rule.
+    two parted), ``position_std`` (pixels), the box ``scale``, and ``rival`` (the modality whose own
+    track is being tested against the fused one, or "") with ``rival_evidence`` (that test's
+    cumulative log likelihood ratio over the one at which the track continues from the rival,
+    ``log(contest_odds)``: 0 to 1); both None under the paper's rule.
     """
 
     frame: int
@@ -582,6 +585,7 @@ class FusionTracker:
                                       px, py, ps, not info["measured"], terms))
         box = self.rule.box() if self.frame_index > 0 else \
             np.array([*self.trackers[0].box_full[:2], self.w, self.h], dtype=np.float64)
+        expl = {**expl, "rival": self.trackers[expl["rival"]].name if expl["rival"] >= 0 else ""}
         return FusionStep(self.frame_index, box, np.asarray(weights, np.float64), steps, expl["prediction"], expl)
 
     def start(self, frames):

@@ -79,6 +79,7 @@ def test_track_fusion_outputs(seq, tmp_path, capsys):
 
     assert {r["mode"] for r in rows} <= {"initial", "fused", "winner", "coast", "reacquired"}
     assert rows[0]["mode"] == "initial" and float(rows[0]["box_scale"]) == 1.0
+    assert all(r["rival"] in ("", "acoustic") and 0.0 <= float(r["rival_evidence"]) < 1.0 for r in rows)
     for r in rows[1:]:
         for mod in ("visible", "acoustic"):
             terms = [float(r[f"{mod}_{k}"]) for k in TERMS]

@@ -431,3 +431,54 @@ def test_scale_estimation_is_off_by_default_and_follows_an_approach_when_on(tmp_
         np.testing.assert_allclose(boxes[-1, 2], fz.trackers[0].box_w * scales[step], rtol=1e-6)
     assert scales[0.0] == 1.0
     assert abs(scales[0.05] - growth) < 0.7 * abs(1.0 - growth)  # a good part of the way to the true size
+
+
+def _lookalike_streams(seed, T=40, speed=1.0, loudness=(0.2, 1.0), noise=0.15):
+    """A still target that makes a fluctuating sound (each frame's loudness drawn from ``loudness``
+    times the first's scale, over noise) and an identical look-alike that walks across in front of
+    it at ``speed`` px/frame, covering it at frame 10, silent. Where the template follows the
+    look-alike, the acoustic map stays with the target, but on any one frame often too weakly to
+    win the parting."""
+    h, w, bw, bh = 72, 120, 10, 8
+    r = np.random.default_rng(seed)
+    tex = r.integers(60, 255, (bh, bw, 3)).astype(np.uint8)
+    vis = r.integers(0, 25, (T, h, w, 3)).astype(np.uint8)
+    ac = (noise * r.random((T, h, w))).astype(np.float32)
+    yy, xx = np.mgrid[:h, :w]
+    tx, ty = 40, 30
+    for t in range(T):
+        vis[t, ty:ty + bh, tx:tx + bw] = tex
+        lx = int(round(tx + speed * (t - 10)))
+        if 0 <= lx and lx + bw <= w:
+            vis[t, ty:ty + bh, lx:lx + bw] = tex  # drawn last: in front
+        ac[t] += r.uniform(*loudness) * np.exp(-((xx - tx - bw / 2) ** 2 + (yy - ty - bh / 2) ** 2) / (2 * 4.0 ** 2))
+    return {"visible": vis, "acoustic": ac}, np.tile([tx, ty, bw, bh], (T, 1)).astype(np.float64)
+
+
+def test_a_track_led_away_by_a_look_alike_returns_to_the_sound():
+    """The test between the fused track and the acoustic's own track (``_contest``): frame after
+    frame the sound is at the target and the video sees a face at both places, so the evidence adds
+    up to the target's side even where no single frame wins the parting. Without the test the track
+    ends 29 px off, on the look-alike, for seeds 0, 4, 7 and 8; with it every seed ends on the target."""
+    ends, recovered, reported = [], 0, 0
+    for seed in range(10):
+        streams, truth = _lookalike_streams(seed)
+        steps, boxes = _run(_adaptive(streams, truth), streams)
+        err = _err(boxes, truth)
+        ends.append(float(err[-10:].max()))
+        recovered += err.max() > 5.0 and "reseeded" in [s.explanation["mode"] for s in steps[15:]]
+        # the test is reported while it runs: the acoustic's own track, and the evidence gathered
+        gathered = [s.explanation["rival_evidence"] for s in steps if s.explanation["rival"] == "acoustic"]
+        assert all(0.0 <= g < 1.0 for g in gathered)
+        reported += any(g > 0.0 for g in gathered)
+    assert max(ends) <= 1.5, np.round(ends, 1)
+    assert recovered >= 3  # the look-alike did lead the track away, and the test brought it back
+    assert reported >= 3
+
+
+def test_a_contest_needs_accumulated_odds():
+    with pytest.raises(ValueError, match="contest_odds"):
+        AdaptiveParameters(contest_odds=1.0)
+    for floor in (0.0, 1.5):
+        with pytest.raises(ValueError, match="evidence_floor"):
+            AdaptiveParameters(evidence_floor=floor)
