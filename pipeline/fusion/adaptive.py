@@ -645,9 +645,14 @@ class AdaptiveFusion:
         if m.level:
             snr = self._level_contrast(cand["work"], cand["peaks"][c][2], cand["median"])
             level = self._level_term(m, snr)
-        z = cand["z"][c]
+        return snr, level, self._sharpness(m, cand["z"][c])
+
+    @staticmethod
+    def _sharpness(m, z):
+        """The sharpness term of a peak height ``z``: over the modality's reference ``z`` (before
+        there is one, ``z`` is its own reference), clipped to ``[0, 1]``."""
         zref = m.z_ref if m.z_ref is not None else max(z, 1e-6)
-        return snr, level, float(np.clip(z / zref, 0, 1)) if zref > 0 else 0.0
+        return float(np.clip(z / zref, 0, 1)) if zref > 0 else 0.0
 
     def _ambiguity(self, cand, c, rivals, weight):
         """The ambiguity term of candidate ``c``: the best distinct competitor (farther than half the box
@@ -718,32 +723,34 @@ class AdaptiveFusion:
                 self.mods[k].own = None  # re-seeded from the fused track after this frame's update
         return None
 
-    def _point_evidence(self, m, cand, x, y):
-        """What modality ``m`` shows this frame with the box's top-left at input ``(x, y)``, in
-        ``[0, 1]``: the level x sharpness of :meth:`_level_and_sharpness` for the box there instead of
-        a candidate (level maps: the box mean's contrast and ``z``; appearance: the template's NCC
-        there, its ``z`` over the reference ``z``), ``z`` judged by this frame's search-window
-        statistics. ``cand``: the modality's :meth:`_candidates` this frame."""
+    def _point_evidence(self, m, cand, places):
+        """What modality ``m`` shows this frame with the box's top-left at each input ``(x, y)`` of
+        ``places``, each in ``[0, 1]``: the level x sharpness of :meth:`_level_and_sharpness` for the
+        box there instead of a candidate (level maps: the box mean's contrast and ``z``; appearance:
+        the template's NCC there, its ``z`` over the reference ``z``), ``z`` judged by this frame's
+        search-window statistics. ``cand``: the modality's :meth:`_candidates` this frame."""
         import cv2
 
         tr = m.tracker
         s = tr.scale
         sh, sw = tr.surface_shape
-        gx = int(min(max(round((x + m.bias[0]) * s), 0), sw - 1))
-        gy = int(min(max(round((y + m.bias[1]) * s), 0), sh - 1))
         work = cand["work"]
-        patch = work[gy:gy + tr.h, gx:gx + tr.w]
-        level = 1.0
-        if m.level:
-            value = float(patch.mean())
-            level = self._level_term(m, self._level_contrast(work, value, cand["median"]))
-        else:
-            value = float(cv2.matchTemplate(np.ascontiguousarray(patch, np.float32),
-                                            tr.template.astype(np.float32), cv2.TM_CCOEFF_NORMED)[0, 0])
         mean, std = cand["ms"][0]
-        z = (value - mean) / std if std > 0 else 0.0
-        sharp = float(np.clip(z / m.z_ref, 0, 1)) if m.z_ref and m.z_ref > 0 else 0.0
-        return level * sharp
+        template = None if m.level else tr.template.astype(np.float32)
+        out = []
+        for x, y in places:
+            gx = int(min(max(round((x + m.bias[0]) * s), 0), sw - 1))
+            gy = int(min(max(round((y + m.bias[1]) * s), 0), sh - 1))
+            patch = work[gy:gy + tr.h, gx:gx + tr.w]
+            level = 1.0
+            if m.level:
+                value = float(patch.mean())
+                level = self._level_term(m, self._level_contrast(work, value, cand["median"]))
+            else:
+                value = float(cv2.matchTemplate(np.ascontiguousarray(patch, np.float32), template,
+                                                cv2.TM_CCOEFF_NORMED)[0, 0])
+            out.append(level * self._sharpness(m, (value - mean) / std if std > 0 else 0.0))
+        return out
 
     def _contest(self, cands, opinions):
         """One frame of the test between the fused track and a level map's own track that parted from
@@ -760,23 +767,26 @@ class AdaptiveFusion:
         """
         p = self.params
         est = self.motion.position
+
+        def apart(own):  # a rival: an own track farther than half the box diagonal from the estimate
+            return own is not None and math.hypot(*(own.position - est)) > 0.5 * self.diag
+
         if self.contest is None:
-            away = [k for k, (m, op) in enumerate(zip(self.mods, opinions))
-                    if m.level and op is not None and m.own is not None and math.hypot(*(m.own.position - est)) > 0.5 * self.diag]
+            away = [k for k, (m, op) in enumerate(zip(self.mods, opinions)) if m.level and op is not None and apart(m.own)]
             if not away:
                 return None
             self.contest = [max(away, key=lambda k: opinions[k][1]), 0.0]
         k, llr = self.contest
         own = self.mods[k].own
-        if own is None or math.hypot(*(own.position - est)) <= 0.5 * self.diag:
+        if not apart(own):
             self.contest = None
             return None
         if opinions[k] is None:
             return None  # the rival is only a prediction this frame: nothing observed
         f = p.evidence_floor
-        rx, ry = own.position
         for m, cand in zip(self.mods, cands):
-            llr += math.log((self._point_evidence(m, cand, rx, ry) + f) / (self._point_evidence(m, cand, *est) + f))
+            rival, fused = self._point_evidence(m, cand, (own.position, est))
+            llr += math.log((rival + f) / (fused + f))
         self.contest[1] = llr = max(llr, 0.0)
         if llr >= math.log(p.contest_odds):
             self.contest = None
