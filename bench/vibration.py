@@ -164,10 +164,11 @@ def roofline_work(record):
         return None
     p = record["params"]
     itemsize = np.dtype(p.get("dtype", "uint8")).itemsize
-    from vibrotrack.kernels._vibration.feature import _FUSED_LANES, _group_padding, _int_k
+    from vibrotrack.kernels._vibration.feature import _group_padding, _int_k, fused_layout
 
-    groups = -(-record["pixels"] // _FUSED_LANES)
-    unit = _FUSED_LANES * itemsize
+    lanes = fused_layout()[0]
+    groups = -(-record["pixels"] // lanes)
+    unit = lanes * itemsize
     padded = _group_padding(groups * unit, unit) > 0
     state = state_bytes(itemsize, p["sections"], p["n0"], p["nf"])
     nbytes = itemsize * (3 if padded else 1) + 2 * state / p["chunk_frames"]

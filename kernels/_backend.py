@@ -37,6 +37,7 @@ __all__ = [
     "current_arch",
     "probe_archs",
     "vulkan_is_software",
+    "cpu_vector_bits",
 ]
 
 #: Taichi 1.7.4 cuts a CPU range-for whose bound is a runtime value into tasks of this many
@@ -336,6 +337,31 @@ def compile_options(**options):
     finally:
         for name, value in before.items():
             setattr(cfg, name, value)
+
+
+def vector_bits_from_cpuinfo(path="/proc/cpuinfo"):
+    """512 where the ``flags`` line of ``path`` lists ``avx512f``, else 256 (also where it is unreadable)."""
+    try:
+        with open(path) as f:
+            flags = next((line.split(":", 1)[1].split() for line in f if line.startswith("flags")), [])
+    except OSError:
+        flags = []
+    return 512 if "avx512f" in flags else 256
+
+
+_CPU_VECTOR_BITS = []
+
+
+def cpu_vector_bits():
+    """Width in bits of this CPU's widest vector registers that LLVM may use: 512 where
+    ``/proc/cpuinfo`` lists ``avx512f``, else 256 (AVX2 hosts, and any host without that file).
+
+    Taichi compiles for the host CPU, so this decides how many pixels a CPU kernel gives each
+    thread (a layout and speed choice; results do not depend on it). Read once per process.
+    """
+    if not _CPU_VECTOR_BITS:
+        _CPU_VECTOR_BITS.append(vector_bits_from_cpuinfo())
+    return _CPU_VECTOR_BITS[0]
 
 
 def sync():

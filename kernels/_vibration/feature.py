@@ -21,7 +21,7 @@ import numpy as np
 import taichi as ti
 
 from .. import _parallel
-from .._backend import compile_options, ensure_init
+from .._backend import compile_options, cpu_vector_bits, ensure_init
 from . import core
 from .contract import FeatureResult, FeatureStream, feature_from_averages, maps_wanted
 from .iir import sosfilt_frames, sosfilt_frames_zi
@@ -36,18 +36,34 @@ def _int_k(dtype, nf):
     return dtype != np.float32 and nf * np.iinfo(dtype).max < 2**24
 
 
-#: Taichi compile options of the fused kernel. Taichi's control-flow-graph optimisation
-#: (store-to-load forwarding and dead-store elimination over every local variable) is slow on a
-#: kernel with this many thread-local window buffers: it took 13 of the 24 s that compiling n0=16,
-#: nf=48 for uint8 took here. Without it the kernel compiles 2.6-3x faster, and LLVM's own passes
-#: leave it as fast (an interleaved A/B of both builds in one process at 512x512: 0.97-1.0x the
-#: frames/s, the same results bit for bit). The correlation kernels keep the pass: without it they
-#: compile no faster and run up to 2.2x slower.
-_COMPILE_OPTIONS = {"cfg_optimization": False}
+#: Pixels per thread of the fused CPU kernel and Taichi compile options, by the host's widest vector
+#: register (:func:`~vibrotrack.kernels._backend.cpu_vector_bits`). Compile time grows faster than
+#: the lane count: the thread-local window buffers are ``(2 n0 + ... + nf)`` rows of ``L`` lanes, and
+#: Taichi's passes over their ``L``-times longer initialisation are superlinear (n0 = 18, nf = 72,
+#: uint8: 7.5 s at 8 lanes, 24 s at 16, of which 13 s come from the buffers' rows).
+#:
+#: * 256 (AVX2): 8 float32 lanes, one ymm register, ran faster than 16 (2241 vs 2152 frames/s at
+#:   512x512) and compiles in a third of the time. Taichi's control-flow-graph optimisation
+#:   (store-to-load forwarding and dead-store elimination over every local variable) is off: on
+#:   this kernel's many thread-local buffers it took 13 of the 24 s that compiling n0=16, nf=48 for
+#:   uint8 took, and LLVM's own passes leave the kernel as fast without it (an interleaved A/B at
+#:   512x512: 0.97-1.0x the frames/s, bit-identical results).
+#: * 512 (AVX-512): 16 lanes ran 1.36x faster than 8 at 512x512 uint8 on a 2-core Xeon (family 6
+#:   model 85; 772 vs 567 frames/s, each the median of 7 calls of 256 frames). With Taichi's
+#:   advanced optimisation off as well (its whole-kernel CSE and constant folding, which LLVM
+#:   repeats), they compile in 10.7 s instead of 24 s and run at 710 frames/s (1.25x 8 lanes).
+#:
+#: The correlation kernels keep both passes: without the CFG pass they compile no faster and run up
+#: to 2.2x slower.
+_LAYOUTS = {
+    256: (8, {"cfg_optimization": False}),
+    512: (16, {"cfg_optimization": False, "advanced_optimization": False}),
+}
 
-#: Pixels per thread of the fused CPU kernel: 8 float32 lanes (one AVX2 register) ran faster than
-#: 16 (2241 vs 2152 frames/s at 512x512) and compiles in a third of the time (9 s vs 30 s).
-_FUSED_LANES = 8
+
+def fused_layout():
+    """``(lanes, compile options)`` of the fused CPU kernel on this host (see ``_LAYOUTS``)."""
+    return _LAYOUTS[512 if cpu_vector_bits() >= 512 else 256]
 
 
 @functools.cache
@@ -366,6 +382,7 @@ class VibrationFeature(FeatureStream):
         super().__init__(sos, frame_shape, n0, nf, theta1, theta2, settle=settle)
         self._coef = core.sos_coefficients(self.sos)
         self._state = None  # per-pixel state buffers, kept for reuse by the next stream
+        self._lanes, self._compile_options = fused_layout()
 
     def _allocate(self, L, dtype):
         H, W = self.frame_shape
@@ -439,7 +456,7 @@ class VibrationFeature(FeatureStream):
                       for name in ("frame", "count", "cx", "cy", "x0", "y0", "x1", "y1", "valid")}
             return FeatureResult(**merged, maps={k: v for r in parts for k, v in r.maps.items()})
         H, W = self.frame_shape
-        L = _FUSED_LANES
+        L = self._lanes
         first = self.frames_seen
         if self._state is None or self._state["dtype"] != frames.dtype:
             self._allocate(L, frames.dtype)  # a new stream (the dtype check above) of another dtype
@@ -461,7 +478,7 @@ class VibrationFeature(FeatureStream):
         kern = _feature_kernel(self.sos.shape[0], L, core.ti_dtype(fr.dtype), self.n0, self.nf)
         # the fused kernel runs on CPU only, where NumPy outputs are written in place (no copies)
         mf = np.empty((len(want), 3, G, L) if want else (1, 1, 1, 1), np.float32)
-        with compile_options(**_COMPILE_OPTIONS):
+        with compile_options(**self._compile_options):
             kern(fr, self._coef, st["zi"], st["wx"], st["wg"], st["wm"], st["wk"], st["px"], st["pg"], st["lane"],
                  G, first % self.n0, first % self.nf, fresh, valid_from, np.float32(self.nf),
                  np.float32(self.theta1), np.float32(self.theta2), st["stripe"],

@@ -102,3 +102,17 @@ def test_compile_options_apply_inside_the_block_only(taichi_arch):
         with _backend.compile_options(cfg_optimization=not before):
             raise RuntimeError("launch failed")
     assert cfg.cfg_optimization is before
+
+
+def test_vector_width_read_from_cpuinfo_flags(tmp_path):
+    from vibrotrack.kernels._backend import cpu_vector_bits, vector_bits_from_cpuinfo
+
+    avx512 = tmp_path / "avx512"
+    avx512.write_text("processor\t: 0\nmodel name\t: Xeon\nflags\t\t: fpu sse4_2 avx avx2 fma avx512f avx512bw\n\n"
+                      "processor\t: 1\nflags\t\t: fpu\n")
+    avx2 = tmp_path / "avx2"
+    avx2.write_text("processor\t: 0\nflags\t\t: fpu sse4_2 avx avx2 fma\n")
+    assert vector_bits_from_cpuinfo(avx512) == 512
+    assert vector_bits_from_cpuinfo(avx2) == 256
+    assert vector_bits_from_cpuinfo(tmp_path / "absent") == 256
+    assert cpu_vector_bits() in (256, 512)

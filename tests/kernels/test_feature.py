@@ -214,3 +214,26 @@ def test_frames_of_4_kib_multiples_padded_and_chunked(arch):
     for name in FIELDS:
         np.testing.assert_array_equal(cat(parts, name), getattr(whole, name), err_msg=name)
     np.testing.assert_array_equal(parts[-1].maps[199]["G"], whole.maps[199]["G"])
+
+
+@pytest.mark.parametrize("vector_bits", [256, 512])
+def test_each_host_layout_gives_the_per_stage_numbers(arch, monkeypatch, vector_bits):
+    # the CPU kernel's lanes per thread and compile options follow the host's vector width; both
+    # layouts are checked on every host (64x64 uint8: padded frames, whose padding unit is the lane count)
+    if arch != "cpu":
+        pytest.skip("the fused kernel and its layouts are the CPU path")
+    from vibrotrack.kernels._vibration import feature
+
+    layout = feature._LAYOUTS[vector_bits]
+    monkeypatch.setattr(feature, "fused_layout", lambda: layout)
+    frames = scene(T=200, H=64, W=64, freqs=((F0, (20, 40, 10, 30)),))
+    feat = kernels.VibrationFeature(SOS2, (64, 64), 18, 72, 30, 0.5, settle=30)
+    assert feat._lanes == layout[0]
+    parts = [feat.process(frames[a:a + 70], maps=[199]) for a in range(0, 200, 70)]
+    assert feat._state["L"] == layout[0]
+    K, G, ratio, V, reduced = per_stage(SOS2, frames, 18, 72, 30, 0.5, feat.warmup)
+    assert reduced[0][feat.warmup:].min() > 0
+    for name, a in zip(FIELDS, reduced):
+        np.testing.assert_array_equal(cat(parts, name), a, err_msg=name)
+    for key, a in (("K", K), ("G", G), ("ratio", ratio), ("V", V)):
+        np.testing.assert_array_equal(parts[-1].maps[199][key], a[199], err_msg=key)
