@@ -18,6 +18,7 @@ Three facts of Taichi 1.7.4 shape this module:
 from __future__ import annotations
 
 import contextlib
+import functools
 import glob
 import hashlib
 import json
@@ -349,9 +350,7 @@ def vector_bits_from_cpuinfo(path="/proc/cpuinfo"):
     return 512 if "avx512f" in flags else 256
 
 
-_CPU_VECTOR_BITS = []
-
-
+@functools.cache
 def cpu_vector_bits():
     """Width in bits of this CPU's widest vector registers that LLVM may use: 512 where
     ``/proc/cpuinfo`` lists ``avx512f``, else 256 (AVX2 hosts, and any host without that file).
@@ -359,9 +358,7 @@ def cpu_vector_bits():
     Taichi compiles for the host CPU, so this decides how many pixels a CPU kernel gives each
     thread (a layout and speed choice; results do not depend on it). Read once per process.
     """
-    if not _CPU_VECTOR_BITS:
-        _CPU_VECTOR_BITS.append(vector_bits_from_cpuinfo())
-    return _CPU_VECTOR_BITS[0]
+    return vector_bits_from_cpuinfo()
 
 
 def sync():
