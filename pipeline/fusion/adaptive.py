@@ -43,8 +43,13 @@ scatter (pixels^2 per axis) learnt from its innovations while it agreed with the
 distance to the motion prediction, less the prediction's own variance, halved (two axes). The
 prediction does not contain the measurement, so a modality cannot vouch for itself; a coarse
 acoustic map counts less than a sharp video peak at the same confidence, and the other way round
-where the video is the one that wanders. The first samples are averaged equally (the first frame's
-peak width gives one), later ones over :attr:`~AdaptiveParameters.reference_memory_s`. Equal weights,
+where the video is the one that wanders. The first samples are averaged equally with a prior that
+counts as one, later ones over :attr:`~AdaptiveParameters.reference_memory_s`. A level map's prior is a
+quarter of its lobe's half width, which the array's beam sets. An appearance modality's is at least
+:attr:`~AdaptiveParameters.appearance_prior_std` of the box diagonal: its template was cut from the
+first frame, where the NCC peak is as sharp as the template's texture whatever the target does next
+(a template that is mostly background locates the background to a pixel while the target flies off),
+so the first frame cannot say how well the template will follow the target. Equal weights,
 and no measurement, where every ``c_i`` is 0. Two measurements of one target differ by a Gaussian of
 variance ``v_a + v_b`` per axis; where a pair lies outside the gate of that (the same chi-square
 radius as the innovation gate) they are not averaged: the most confident one decides and the others
@@ -78,7 +83,14 @@ diagonal from the fused estimate, therefore stays a rival hypothesis: on every f
 candidate of its own, each modality's evidence at both places (level x sharpness of the box there)
 adds ``log((e_rival + f) / (e_fused + f))`` to a cumulative sum kept at or above 0 (Page's test for a
 change), with ``f`` = :attr:`~AdaptiveParameters.evidence_floor`. A video that sees the target's face
-and a look-alike's alike adds nothing; a map that holds the sound at one of them decides. Where the
+and a look-alike's alike adds nothing; a map that holds the sound at one of them decides. An
+appearance modality's evidence at a place farther than half the box diagonal from the first box is
+counted above the fit its template had there in the first frame: the target was in the first box
+then, so what fitted elsewhere was a look-alike or the background, and where it still fits as well
+it is that same static thing, not the target (a decoy standing in the scene). At the first box the
+template fits whatever the first frame showed there: a target that stayed cannot be told from the
+background it stood on, so where either place is within half the box diagonal of the first box,
+appearance modalities abstain. Where the
 sum reaches ``log(contest_odds)``, the fused track continues from the rival (mode ``reseeded``).
 Only level maps' tracks are rivals: a template can fit a silent background better than the target,
 but a source is where the power is.
@@ -178,6 +190,12 @@ class AdaptiveParameters:
     contest_odds : float
         Likelihood ratio at which a level map's own track that parted from the fused track is taken
         to be the target (20: odds of 20 to 1, the evidence of several frames of a modest source).
+    appearance_prior_std : float
+        Prior scatter of an appearance modality's positions (per axis, as a fraction of the box
+        diagonal) before it has shown its own: the floor of the prior from the first frame's peak
+        width (0.1: 8 px for the 67 x 46 px drone in a 640 x 480 view). The prior counts as one
+        sample of the running mean of the innovations, so after n frames it is 1/(n + 1) of the
+        estimate. Level maps take theirs from the lobe's width alone. 0: the peak width for both.
     evidence_floor : float
         The evidence a modality may fail to show at the target while the target is there (through
         occlusion, a pause of the sound), as a fraction of its typical evidence: no modality's frame
@@ -204,6 +222,7 @@ class AdaptiveParameters:
     min_measurement_std: float = 0.5
     search_boxes: float = 2.0
     contest_odds: float = 20.0
+    appearance_prior_std: float = 0.1
     evidence_floor: float = 0.1
 
     def __post_init__(self):
@@ -226,6 +245,8 @@ class AdaptiveParameters:
                 raise ValueError(f"adaptive parameter {name} must be in [0, 1]; got {getattr(self, name)!r}")
         if int(self.candidates) != self.candidates or self.candidates < 1:
             raise ValueError(f"adaptive parameter candidates must be an integer >= 1; got {self.candidates!r}")
+        if self.appearance_prior_std < 0:
+            raise ValueError(f"adaptive parameter appearance_prior_std must be >= 0; got {self.appearance_prior_std!r}")
         if self.search_boxes < 0:
             raise ValueError(f"adaptive parameter search_boxes must be >= 0; got {self.search_boxes!r}")
         if not 0.0 <= self.scale_step < 0.5:
@@ -585,10 +606,13 @@ class AdaptiveFusion:
     def start(self, frames):
         """Frame 0: reference contrasts and peak heights of every modality at the initial box."""
         x0, y0 = self.motion.position
+        self.first_box = (float(x0), float(y0))  # top-left, input pixels
         out = []
         for m, f in zip(self.mods, frames):
             work, surface, first, _, mean, std, s, (rx, ry) = self._surface(m, f)
             bx, by = int(round(x0 * s)), int(round(y0 * s))
+            if not m.level:  # what the template could fit in the first frame (_point_evidence)
+                m.first_work = np.ascontiguousarray(work, np.float32)
             snr = None
             if m.level:
                 # the lobe's peak nearest the box: where this map puts the target (its offset from the
@@ -602,13 +626,15 @@ class AdaptiveFusion:
                 snr = self._level_contrast(work, surface[by, bx])
             v = float(surface[by, bx])
             # prior scatter of this modality's positions: a quarter of its peak's half width (halfway
-            # down to the whole surface's mean), squared: a sharp NCC peak locates to a pixel, a broad
-            # acoustic lobe to a fraction of its width
+            # down to the whole surface's mean), squared: a broad acoustic lobe locates to a fraction of
+            # its width; an appearance modality's at least appearance_prior_std of the box diagonal,
+            # since its peak on the template's own frame is sharp whatever the template holds
             hw = _half_width(surface, bx, by, mean) / s
             # z: compared with the search window around the target
             mean, std = self._window_stats(surface, (0, 0), self._window(m, bx, by), (mean, std))
             m.z_ref = (v - mean) / std if std > 0 else 0.0
-            m.variance = max((0.25 * hw) ** 2, self.params.min_measurement_std ** 2)
+            floor = 0.0 if m.level else self.params.appearance_prior_std * self.diag
+            m.variance = max((0.25 * hw) ** 2, self.params.min_measurement_std ** 2, floor ** 2)
             m.snr_ref = snr
             terms = dict.fromkeys(TERMS, 1.0)
             if snr is not None:
@@ -728,7 +754,10 @@ class AdaptiveFusion:
         ``places``, each in ``[0, 1]``: the level x sharpness of :meth:`_level_and_sharpness` for the
         box there instead of a candidate (level maps: the box mean's contrast and ``z``; appearance:
         the template's NCC there, its ``z`` over the reference ``z``), ``z`` judged by this frame's
-        search-window statistics. ``cand``: the modality's :meth:`_candidates` this frame."""
+        search-window statistics. Appearance, farther than half the box diagonal from the first box:
+        ``z`` counts from the template's fit there in the first frame where that is above the window
+        mean (a static look-alike shows nothing new). ``cand``: the modality's :meth:`_candidates`
+        this frame."""
         import cv2
 
         tr = m.tracker
@@ -742,14 +771,19 @@ class AdaptiveFusion:
             gx = int(min(max(round((x + m.bias[0]) * s), 0), sw - 1))
             gy = int(min(max(round((y + m.bias[1]) * s), 0), sh - 1))
             patch = work[gy:gy + tr.h, gx:gx + tr.w]
-            level = 1.0
+            level, base = 1.0, mean  # base: the value z counts from
             if m.level:
                 value = float(patch.mean())
                 level = self._level_term(m, self._level_contrast(work, value, cand["median"]))
             else:
                 value = float(cv2.matchTemplate(np.ascontiguousarray(patch, np.float32), template,
                                                 cv2.TM_CCOEFF_NORMED)[0, 0])
-            out.append(level * self._sharpness(m, (value - mean) / std if std > 0 else 0.0))
+                if math.hypot(x - self.first_box[0], y - self.first_box[1]) > 0.5 * self.diag:
+                    # away from the first box, a fit the first frame already had here was a static
+                    # look-alike's or the background's: only a fit above it shows the target
+                    first = m.first_work[gy:gy + tr.h, gx:gx + tr.w]
+                    base = max(base, float(cv2.matchTemplate(first, template, cv2.TM_CCOEFF_NORMED)[0, 0]))
+            out.append(level * self._sharpness(m, (value - base) / std if std > 0 else 0.0))
         return out
 
     def _contest(self, cands, opinions):
@@ -760,7 +794,9 @@ class AdaptiveFusion:
         fused estimate is a rival hypothesis of where the target is. On every frame where that own
         track follows a candidate of its own, every modality's :meth:`_point_evidence` at both
         places adds ``log((e_rival + f) / (e_fused + f))`` (``f`` =
-        :attr:`~AdaptiveParameters.evidence_floor`) to a log likelihood ratio kept as Page's
+        :attr:`~AdaptiveParameters.evidence_floor`; appearance modalities abstain where either place
+        lies within half the box diagonal of the first box, where a template cannot tell a target
+        that stayed from its background) to a log likelihood ratio kept as Page's
         cumulative sum (never below 0, so evidence for the fused track in the past does not outweigh a
         change now). At ``log(contest_odds)`` the rival is the target: the fused track continues from
         it. The test ends where the two tracks come together again or the own track is lost.
@@ -784,7 +820,12 @@ class AdaptiveFusion:
         if opinions[k] is None:
             return None  # the rival is only a prediction this frame: nothing observed
         f = p.evidence_floor
+        # where either place is the first box, a template cannot tell the target that stayed from the
+        # background it stood on: appearance modalities abstain
+        at_first = min(math.hypot(*(q - np.asarray(self.first_box))) for q in (own.position, est)) <= 0.5 * self.diag
         for m, cand in zip(self.mods, cands):
+            if at_first and not m.level:
+                continue
             rival, fused = self._point_evidence(m, cand, (own.position, est))
             llr += math.log((rival + f) / (fused + f))
         self.contest[1] = llr = max(llr, 0.0)

@@ -175,10 +175,11 @@ def test_lost_track_is_reacquired_elsewhere():
 
 
 
-def _background_lock_streams(T=30, seed=0, speed=(2.5, 1.0), bw=24, bh=18, tw=8, th=6):
+def _background_lock_streams(T=30, seed=0, speed=(2.5, 1.0), bw=24, bh=18, tw=8, th=6, still=0):
     """A small target (``tw x th``) crossing a static, strongly structured background inside a
     box (``bw x bh``) that is mostly background: the first frame's template fits the background it
-    started on better than the target that moved on. The sound follows the target."""
+    started on better than the target that moved on. The target sits still for the first ``still``
+    frames. The sound follows the target."""
     h, w = 72, 120
     r = np.random.default_rng(seed)
     bg = np.repeat(np.repeat(r.integers(0, 255, (h // 6, w // 6, 3)), 6, 0), 6, 1).astype(np.uint8)
@@ -188,7 +189,8 @@ def _background_lock_streams(T=30, seed=0, speed=(2.5, 1.0), bw=24, bh=18, tw=8,
     yy, xx = np.mgrid[:h, :w]
     truth = []
     for t in range(T):
-        cx, cy = 30 + speed[0] * t, 30 + speed[1] * t
+        k = max(t - still, 0)
+        cx, cy = 30 + speed[0] * k, 30 + speed[1] * k
         x0, y0 = int(round(cx - tw / 2)), int(round(cy - th / 2))
         vis[t] = np.clip(bg.astype(int) + r.integers(-6, 7, bg.shape), 0, 255)
         vis[t, y0:y0 + th, x0:x0 + tw] = tex
@@ -197,20 +199,77 @@ def _background_lock_streams(T=30, seed=0, speed=(2.5, 1.0), bw=24, bh=18, tw=8,
     return {"visible": vis, "acoustic": ac}, np.array(truth, np.float64)
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_track_continues_from_the_modality_that_kept_the_target(seed):
-    """The template sticks to the background while the target and its sound move on: where the
-    acoustic's own track leaves the fused gate, it shows more than the video's (whose template fits
-    the background worse than it fitted the first frame), and the track continues from it."""
+def _video_error(steps, truth):
+    video = np.array([[s.modalities[0].x, s.modalities[0].y] for s in steps])
+    return np.hypot(*(video - truth[:, :2]).T)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_a_template_of_background_does_not_lead_the_track_from_the_first_frame(seed):
+    """The target moves off from frame 1, and the template, mostly background, stays behind. Its
+    NCC peak on the first frame is a pixel wide, but that says how textured the template is, not how
+    well it follows the target: with the prior scatter of an appearance modality at a tenth of the
+    box diagonal the sound's measurements count from the start and the track never leaves the
+    target. With the first frame's peak width as the prior (``appearance_prior_std=0``) the video
+    takes all the weight and the track first follows the background (8-16 px off on these seeds)."""
     streams, truth = _background_lock_streams(seed=seed)
     steps, boxes = _run(_adaptive(streams, truth), streams)
+    assert _err(boxes, truth).max() <= 3.0, np.round(_err(boxes, truth), 1)
+    assert _video_error(steps, truth)[:8].max() > 10.0  # the video alone stays on the background
+    steps, boxes = _run(_adaptive(streams, truth, adaptive={"appearance_prior_std": 0.0}), streams)
+    assert _err(boxes, truth).max() > 6.0
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_track_continues_from_the_modality_that_kept_the_target(seed):
+    """The target sits still for 8 frames, long enough for the video to show a scatter of a fraction
+    of a pixel, then moves off (from frame 9) while the template stays on the background. The fused
+    track stays with the video until the acoustic's own track, the rival, is half a box diagonal
+    away; the video abstains from the contest while the fused track is at the first box (there a
+    template cannot tell a target that stayed from its background), so the map's evidence alone
+    decides within a few frames. Had the video's fit counted there, the track would return only at
+    frame 30."""
+    streams, truth = _background_lock_streams(T=40, seed=seed, still=8)
+    steps, boxes = _run(_adaptive(streams, truth), streams)
     modes = [s.explanation["mode"] for s in steps]
-    assert "reseeded" in modes, modes
+    assert "reseeded" in modes[9:18], modes
     err = _err(boxes, truth)
-    assert err[-10:].max() <= 3.0, (np.round(err, 1), modes)
+    assert err[18:].max() <= 3.0, (np.round(err, 1), modes)
     # the video alone stays on the background: the fusion is better than its best-looking input
-    video = np.array([[s.modalities[0].x, s.modalities[0].y] for s in steps])
-    assert np.hypot(*(video[:8] - truth[:8, :2]).T).max() > 10.0
+    assert _video_error(steps, truth)[-8:].min() > 40.0
+
+
+def _decoy_frames(decoy_from):
+    """Two visible frames (``(2, H, W, 3)``) and the truth: the target at (8, 20) moves to (30, 26);
+    a copy of it stands at (56, 40) from frame ``decoy_from`` on (0: already in the first frame)."""
+    r = np.random.default_rng(5)
+    tex = r.integers(60, 255, (BH, BW, 3)).astype(np.uint8)
+    vis = r.integers(0, 25, (2, H, W, 3)).astype(np.uint8)
+    vis[0, 20:20 + BH, 8:8 + BW] = tex
+    vis[1, 26:26 + BH, 30:30 + BW] = tex
+    for t in range(decoy_from, 2):
+        vis[t, 40:40 + BH, 56:56 + BW] = tex
+    return vis, np.array([[8, 20, BW, BH], [30, 26, BW, BH]], np.float64)
+
+
+def test_a_look_alike_that_stood_there_in_the_first_frame_shows_nothing_new():
+    """The video's evidence in the contest (``_point_evidence``): the target was in the first box at
+    frame 0, so a copy that already stood elsewhere then is a decoy of the scene, and where it still
+    fits as well it shows nothing. The same copy arriving later shows as much as the target; at the
+    first box, where a still target cannot be told from its background, the fit counts as it is."""
+    evidence = {}
+    for decoy_from in (0, 1):
+        vis, truth = _decoy_frames(decoy_from)
+        fz = FusionTracker({"visible": vis[0]}, truth[0], fusion="adaptive", matcher=MATCHER)
+        fz.start({"visible": vis[0]})
+        rule = fz.rule
+        m = rule.mods[0]
+        cand = rule._candidates(m, vis[1], lost=True)
+        evidence[decoy_from] = rule._point_evidence(m, cand, [(56.0, 40.0), (30.0, 26.0), (8.0, 20.0)])
+    (decoy_then, target_then, first_box_then), (decoy_later, target_later, _) = evidence[0], evidence[1]
+    assert decoy_then < 0.05 and target_then > 0.8, evidence
+    assert decoy_later > 0.8 and abs(target_later - target_then) < 1e-6, evidence
+    assert first_box_then < 0.2  # the target left: the background it stood on fits the template little
 
 
 def test_window_of_the_surface_equals_that_part_of_the_whole_surface():
