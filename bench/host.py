@@ -14,9 +14,10 @@ import subprocess
 import time
 from pathlib import Path
 
+from vibrotrack.kernels._backend import read_cpuinfo  # the kernels' layout reads the same flags
+
 #: /proc/cpuinfo flags that decide which vector code LLVM may generate
 ISA_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512bw", "avx512vl", "avx512_vnni", "neon", "asimd", "sve")
-CPUINFO = "/proc/cpuinfo"
 CACHE_DIR = "/sys/devices/system/cpu/cpu0/cache"
 
 
@@ -27,23 +28,6 @@ def _version(pkg):
         return version(pkg)
     except PackageNotFoundError:
         return None
-
-
-def read_cpuinfo(path=CPUINFO):
-    """The first processor's block of ``/proc/cpuinfo`` as ``{field: value}`` (empty if unreadable)."""
-    fields = {}
-    try:
-        with open(path, encoding="utf-8", errors="replace") as f:
-            for line in f:
-                if not line.strip():
-                    if fields:
-                        break
-                    continue
-                key, _, value = line.partition(":")
-                fields.setdefault(key.strip().lower(), value.strip())
-    except OSError:
-        pass
-    return fields
 
 
 def read_caches(cache_dir=CACHE_DIR):

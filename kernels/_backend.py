@@ -340,14 +340,26 @@ def compile_options(**options):
             setattr(cfg, name, value)
 
 
-def vector_bits_from_cpuinfo(path="/proc/cpuinfo"):
-    """512 where the ``flags`` line of ``path`` lists ``avx512f``, else 256 (also where it is unreadable)."""
+def read_cpuinfo(path="/proc/cpuinfo"):
+    """The first processor's block of ``/proc/cpuinfo`` as ``{field: value}`` (empty if unreadable)."""
+    fields = {}
     try:
-        with open(path) as f:
-            flags = next((line.split(":", 1)[1].split() for line in f if line.startswith("flags")), [])
+        with open(path, encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if not line.strip():
+                    if fields:
+                        break
+                    continue
+                key, _, value = line.partition(":")
+                fields.setdefault(key.strip().lower(), value.strip())
     except OSError:
-        flags = []
-    return 512 if "avx512f" in flags else 256
+        pass
+    return fields
+
+
+def vector_bits_from_cpuinfo(path="/proc/cpuinfo"):
+    """512 where the ``flags`` of ``path`` (:func:`read_cpuinfo`) list ``avx512f``, else 256 (also where it is unreadable)."""
+    return 512 if "avx512f" in read_cpuinfo(path).get("flags", "").split() else 256
 
 
 @functools.cache

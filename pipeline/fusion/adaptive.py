@@ -611,8 +611,9 @@ class AdaptiveFusion:
         for m, f in zip(self.mods, frames):
             work, surface, first, _, mean, std, s, (rx, ry) = self._surface(m, f)
             bx, by = int(round(x0 * s)), int(round(y0 * s))
-            if not m.level:  # what the template could fit in the first frame (_point_evidence)
-                m.first_work = np.ascontiguousarray(work, np.float32)
+            if not m.level:  # what the template could fit in the first frame (_point_evidence); a
+                # copy, since the matching grid may be the caller's own frame buffer
+                m.first_work = np.array(work, np.float32)
             snr = None
             if m.level:
                 # the lobe's peak nearest the box: where this map puts the target (its offset from the
@@ -778,13 +779,17 @@ class AdaptiveFusion:
             else:
                 value = float(cv2.matchTemplate(np.ascontiguousarray(patch, np.float32), template,
                                                 cv2.TM_CCOEFF_NORMED)[0, 0])
-                if math.hypot(x - self.first_box[0], y - self.first_box[1]) > 0.5 * self.diag:
+                if not self._at_first_box((x, y)):
                     # away from the first box, a fit the first frame already had here was a static
                     # look-alike's or the background's: only a fit above it shows the target
                     first = m.first_work[gy:gy + tr.h, gx:gx + tr.w]
                     base = max(base, float(cv2.matchTemplate(first, template, cv2.TM_CCOEFF_NORMED)[0, 0]))
             out.append(level * self._sharpness(m, (value - base) / std if std > 0 else 0.0))
         return out
+
+    def _at_first_box(self, xy):
+        """Whether top-left ``xy`` (input pixels) lies within half the box diagonal of the first box."""
+        return math.hypot(xy[0] - self.first_box[0], xy[1] - self.first_box[1]) <= 0.5 * self.diag
 
     def _contest(self, cands, opinions):
         """One frame of the test between the fused track and a level map's own track that parted from
@@ -822,7 +827,7 @@ class AdaptiveFusion:
         f = p.evidence_floor
         # where either place is the first box, a template cannot tell the target that stayed from the
         # background it stood on: appearance modalities abstain
-        at_first = min(math.hypot(*(q - np.asarray(self.first_box))) for q in (own.position, est)) <= 0.5 * self.diag
+        at_first = self._at_first_box(own.position) or self._at_first_box(est)
         for m, cand in zip(self.mods, cands):
             if at_first and not m.level:
                 continue
