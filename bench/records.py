@@ -75,6 +75,69 @@ def time_call(fn, repeats=5, warmup=1, min_time=0.0, sync=True):
             "iqr_s": float(q3 - q1), "runs_s": [float(r) for r in runs]}
 
 
+def time_interleaved(fns, repeats=5, warmup=1, min_time=0.0, sync=True):
+    """Time several callables in alternating rounds: each round calls every one of them once.
+
+    A shared machine has slow spells of ~0.1 s. Timed one after the other, a fast kernel's whole
+    median can fall in one and its reference's in none (or the other way round), which moves a
+    ratio by 2x from run to run; alternating spreads every spell over all of them alike. The order
+    within a round rotates, so no callable always runs right after the same other one.
+
+    Parameters
+    ----------
+    fns : dict
+        ``{name: callable}``, each called with no arguments.
+    repeats : int
+        Timed rounds (at least 5 for reported figures).
+    warmup : int
+        Untimed rounds first (each callable's first call is returned as its ``first_s``).
+    min_time : float
+        Keep adding rounds past ``repeats`` until the timed rounds took this many seconds in all.
+    sync : bool or collection of str
+        Call ``kernels.sync()`` inside the timed region: for every callable (``True``), none
+        (``False``) or those named.
+
+    Returns
+    -------
+    dict
+        ``{name: timing}``, each as :func:`time_call` returns it, with ``interleaved`` naming the
+        callables it alternated with.
+    """
+    names = list(fns)
+    synced = set(names) if sync is True else set() if sync is False else set(sync)
+
+    def call(name):
+        t0 = time.perf_counter()
+        fns[name]()
+        if name in synced:
+            _sync()
+        return time.perf_counter() - t0
+
+    first = {name: None for name in names}
+    for i in range(max(warmup, 0)):
+        for name in names:
+            dt = call(name)
+            if i == 0:
+                first[name] = dt
+    runs = {name: [] for name in names}
+    total = 0.0
+    r = 0
+    while r < repeats or total < min_time:
+        for k in range(len(names)):
+            name = names[(r + k) % len(names)]
+            dt = call(name)
+            runs[name].append(dt)
+            total += dt
+        r += 1
+    out = {}
+    for name in names:
+        q1, med, q3 = np.percentile(runs[name], [25, 50, 75])
+        out[name] = {"first_s": first[name], "median_s": float(med), "q1_s": float(q1), "q3_s": float(q3),
+                     "iqr_s": float(q3 - q1), "runs_s": [float(v) for v in runs[name]],
+                     "interleaved": [n for n in names if n != name]}
+    return out
+
+
 def record(suite, kernel, impl, size, timing, items, unit, params=None, compile_s=None, pixels=None,
            source=None):
     """One benchmark result in the shared schema.
@@ -104,6 +167,9 @@ def record(suite, kernel, impl, size, timing, items, unit, params=None, compile_
     source : str or callable, optional
         Where the measured implementation lives (a module name, or the callable itself, whose
         module is taken): tells a Taichi kernel from a NumPy twin standing in under its name.
+
+    A ``timing`` from :func:`time_interleaved` adds ``interleaved_with``: the names of the calls
+    timed in the same rounds.
     """
     med = timing["median_s"]
     if compile_s is None and timing.get("first_s") is not None:
@@ -126,6 +192,7 @@ def record(suite, kernel, impl, size, timing, items, unit, params=None, compile_
         "ms_per_item": 1e3 * med / items if items else None,
         "compile_s": compile_s,
         "source": source_name(source),
+        **({"interleaved_with": list(timing["interleaved"])} if timing.get("interleaved") else {}),
     }
 
 

@@ -153,6 +153,27 @@ def _fake_record(**over):
     return r
 
 
+def test_time_interleaved_alternates_the_calls(monkeypatch):
+    """Every round calls each callable once, the order rotating; rounds go on until min_time."""
+    clock = iter(np.arange(0.0, 1e4, 0.05))  # each timed call measures 0.05 s
+    monkeypatch.setattr(records.time, "perf_counter", lambda: float(next(clock)))
+    log = []
+    fns = {name: (lambda name=name: log.append(name)) for name in "abc"}
+    timing = records.time_interleaved(fns, repeats=5, warmup=1, sync=False)
+    assert log[:3] == list("abc")  # the warm-up round
+    rounds = [log[3 + 3 * i:6 + 3 * i] for i in range(5)]
+    assert len(log) == 18 and all(sorted(r) == list("abc") for r in rounds)
+    assert [r[0] for r in rounds] == list("abcab")  # no callable always follows the same one
+    assert all(len(timing[n]["runs_s"]) == 5 and timing[n]["median_s"] == pytest.approx(0.05) for n in "abc")
+    assert timing["b"]["interleaved"] == ["a", "c"]
+    rec = records.record("correlation", "match_template", "taichi", "64x64", timing["a"], 1, "frames/s")
+    assert rec["interleaved_with"] == ["b", "c"]
+    assert schema.schema_errors(records.document("correlation", [rec])) == []
+    log.clear()
+    timing = records.time_interleaved({"a": fns["a"], "b": fns["b"]}, repeats=5, warmup=0, min_time=1.0, sync=False)
+    assert len(timing["a"]["runs_s"]) == 10 and len(log) == 20  # 0.1 s a round, until 1.0 s
+
+
 def test_schema_rejects_broken_documents():
     good = records.document("iir", [_fake_record()])
     assert schema.schema_errors(good) == []
