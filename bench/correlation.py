@@ -76,8 +76,8 @@ def roofline_work(record):
     w, h = (int(v) for v in record["size"].split("x"))
     t, c = p["template"], p.get("channels", 1)
     outputs = (h - t + 1) * (w - t + 1)
-    size = _ITEMSIZE.get(p.get("dtype", "uint8"), 1)
-    return {"unit": "output", "units_per_item": outputs, "bytes": 4 + c * size * w * h / outputs,
+    itemsize = _ITEMSIZE.get(p.get("dtype", "uint8"), 1)
+    return {"unit": "output", "units_per_item": outputs, "bytes": 4 + c * itemsize * w * h / outputs,
             "ops": 2 * t * t * c + 10 * c}
 
 
@@ -184,8 +184,8 @@ def plot_records(rows, path, title=""):
     """The suite's figure: each configuration's speed relative to OpenCV (OpenCV's time over ours,
     > 1 faster; the dashed line is 2x), bars per template size, one panel per frame size and input
     dtype; gray and RGB, one frame per call, batches of 8 and ``match_template`` (template prepared
-    on every call). The harness draws
-    it instead of its generic throughput plot (``plot_run``). Returns ``path``."""
+    on every call). The harness draws it instead of its generic throughput plot (``plot_run``).
+    Returns ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
