@@ -12,7 +12,8 @@ Records (``kernel``):
   alignment + both modalities + gate + fusion, frames matched in batches of ``CHUNK``; impl
   ``taichi`` uses ``vibrotrack.kernels.TemplateMatcher`` (the record's ``source`` says whether that
   is the Taichi kernel or the OpenCV twin standing in under its name), impl ``opencv`` the twin
-  ``vibrotrack.kernels.reference.TemplateMatcher``, timed beside it on the same frames;
+  ``vibrotrack.kernels.reference.TemplateMatcher``, timed on the same frames in rounds alternating
+  with it (:func:`~vibrotrack.bench.records.time_interleaved`), as every record below;
 * ``FusionTracker-per-frame`` — the same, one frame per call (``step``), as with template updates;
 * ``FusionTracker-adaptive`` — ``fusion="adaptive"``, the default of ``vibrotrack track``
   (confidence terms, motion prior, anchored template updates, scale steps), one frame per call
@@ -33,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from vibrotrack.bench.records import record, references_wanted, size_label, square_sizes, time_call
+from vibrotrack.bench.records import record, references_wanted, size_label, square_sizes, time_call, time_interleaved
 
 SUITE = "fusion"
 DEFAULT_SIZES = ["640x480"]
@@ -67,6 +68,45 @@ def _scene(H, W, T, rng):
         cx, cy = (x + bw / 2) * w / W, (y + bh / 2) * h / H
         ac[k] = np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / 4.0) + 0.05 * rng.random((h, w))
     return vis, ac, (path[0][0], path[0][1], bw, bh)
+
+
+def _measurements(FusionTracker, matcher, vis, ac_full, aligned, box, T, params):
+    """``[(kernel, params, callable), ...]``: the suite's measurements of the tracker on ``matcher``
+    (each callable tracks frames 1..T once; the trackers are made here, started on frame 0)."""
+    def fresh(**opts):
+        opts = {"fusion": "paper", **opts}
+        fz = FusionTracker({"visible": vis[0], "acoustic": ac_full[0]}, box, matcher=matcher, **opts)
+        fz.start({"visible": vis[0], "acoustic": ac_full[0]})
+        return fz
+
+    def batched(tracker):
+        def run():
+            for s in range(1, T + 1, CHUNK):
+                e = min(s + CHUNK, T + 1)
+                tracker.step_batch({"visible": vis[s:e], "acoustic": aligned.frames(s, e)})
+        return run
+
+    def stepped(tracker):
+        """One ``step`` call per frame (the path of template updates and of the adaptive rule)."""
+        def run():
+            for t in range(1, T + 1):
+                tracker.step({"visible": vis[t], "acoustic": aligned.frame(t)})
+        return run
+
+    out = [("FusionTracker", params, batched(fresh())),
+           ("FusionTracker-per-frame", params, stepped(fresh())),
+           ("FusionTracker-adaptive", params, stepped(fresh(fusion="adaptive", fps=FPS_VIDEO)))]
+    for scale in (0.5, 0.25):
+        out.append((f"FusionTracker-scale-{scale:g}", {**params, "scale": scale}, batched(fresh(scale=scale))))
+    out.append(("FusionTracker-acoustic-scale-0.25", {**params, "acoustic_scale": 0.25},
+                batched(fresh(modality_options={"acoustic": {"scale": 0.25}}))))
+    out.append(("FusionTracker-search-radius", {**params, "search_radius": 32}, stepped(fresh(search_radius=32))))
+    tv = matcher(np.ascontiguousarray(vis[0, box[1]:box[1] + box[3], box[0]:box[0] + box[2]]), vis[0].shape)
+    ta = matcher(np.ascontiguousarray(ac_full[0, box[1]:box[1] + box[3], box[0]:box[0] + box[2]]), ac_full[0].shape)
+    vis_b, ac_b = vis[1:T + 1], ac_full[1:T + 1]
+    out.append(("match-visible-rgb", params, lambda: tv.stats(vis_b)))
+    out.append(("match-acoustic", params, lambda: ta.stats(ac_b)))
+    return out
 
 
 def run_suite(quick=False, sizes=None, repeats=5):
@@ -104,77 +144,19 @@ def run_suite(quick=False, sizes=None, repeats=5):
         params = {"template": f"{box[2]}x{box[3]}", "acoustic": f"{ACOUSTIC_SHAPE[1]}x{ACOUSTIC_SHAPE[0]}",
                   "fps_video": FPS_VIDEO, "fps_acoustic": FPS_ACOUSTIC, "frames_per_call": T, "chunk": CHUNK,
                   "modalities": ["visible-rgb", "acoustic"]}
-        impls = [("taichi", kernels.TemplateMatcher)]
+        impls = {"taichi": kernels.TemplateMatcher}
         if references_wanted():
-            impls.append(("opencv", reference.TemplateMatcher))
-        for impl, matcher in impls:
-            def fresh(**opts):
-                opts = {"fusion": "paper", **opts}
-                fz = FusionTracker({"visible": vis[0], "acoustic": ac_full[0]}, box, matcher=matcher, **opts)
-                fz.start({"visible": vis[0], "acoustic": ac_full[0]})
-                return fz
-
-            fz = fresh()
-
-            def batched():
-                for s in range(1, T + 1, CHUNK):
-                    e = min(s + CHUNK, T + 1)
-                    fz.step_batch({"visible": vis[s:e], "acoustic": aligned.frames(s, e)})
-
-            timing = time_call(batched, repeats=repeats, warmup=1, min_time=min_time)
-            results.append(record(SUITE, "FusionTracker", impl, label, timing, T, "frames/s", params,
-                                  pixels=H * W, source=matcher))
-
-            def stepped(tracker):
-                """One ``step`` call per frame (the path of template updates and of the adaptive rule)."""
-                def run():
-                    for t in range(1, T + 1):
-                        tracker.step({"visible": vis[t], "acoustic": aligned.frame(t)})
-                return run
-
-            for kernel, opts in (("FusionTracker-per-frame", {}),
-                                 ("FusionTracker-adaptive", {"fusion": "adaptive", "fps": FPS_VIDEO})):
-                timing = time_call(stepped(fresh(**opts)), repeats=repeats, warmup=1, min_time=min_time)
-                results.append(record(SUITE, kernel, impl, label, timing, T, "frames/s", params,
-                                      pixels=H * W, source=matcher))
-
-            for scale in (0.5, 0.25):
-                fz_sc = fresh(scale=scale)
-
-                def scaled():
-                    for s in range(1, T + 1, CHUNK):
-                        e = min(s + CHUNK, T + 1)
-                        fz_sc.step_batch({"visible": vis[s:e], "acoustic": aligned.frames(s, e)})
-
-                timing = time_call(scaled, repeats=repeats, warmup=1, min_time=min_time)
-                results.append(record(SUITE, f"FusionTracker-scale-{scale:g}", impl, label, timing, T, "frames/s",
-                                      {**params, "scale": scale}, pixels=H * W, source=matcher))
-
-            fz_as = fresh(modality_options={"acoustic": {"scale": 0.25}})
-
-            def ac_scaled():
-                for s in range(1, T + 1, CHUNK):
-                    e = min(s + CHUNK, T + 1)
-                    fz_as.step_batch({"visible": vis[s:e], "acoustic": aligned.frames(s, e)})
-
-            timing = time_call(ac_scaled, repeats=repeats, warmup=1, min_time=min_time)
-            results.append(record(SUITE, "FusionTracker-acoustic-scale-0.25", impl, label, timing, T, "frames/s",
-                                  {**params, "acoustic_scale": 0.25}, pixels=H * W, source=matcher))
-
-            timing = time_call(stepped(fresh(search_radius=32)), repeats=repeats, warmup=1, min_time=min_time)
-            results.append(record(SUITE, "FusionTracker-search-radius", impl, label, timing, T, "frames/s",
-                                  {**params, "search_radius": 32}, pixels=H * W, source=matcher))
-
-            tv = matcher(np.ascontiguousarray(vis[0, box[1]:box[1] + box[3], box[0]:box[0] + box[2]]), vis[0].shape)
-            ta = matcher(np.ascontiguousarray(ac_full[0, box[1]:box[1] + box[3], box[0]:box[0] + box[2]]),
-                         ac_full[0].shape)
-            vis_b, ac_b = vis[1:T + 1], ac_full[1:T + 1]
-            timing = time_call(lambda: tv.stats(vis_b), repeats=repeats, warmup=1, min_time=min_time)
-            results.append(record(SUITE, "match-visible-rgb", impl, label, timing, T, "frames/s", params,
-                                  pixels=H * W, source=matcher))
-            timing = time_call(lambda: ta.stats(ac_b), repeats=repeats, warmup=1, min_time=min_time)
-            results.append(record(SUITE, "match-acoustic", impl, label, timing, T, "frames/s", params,
-                                  pixels=H * W, source=matcher))
+            impls["opencv"] = reference.TemplateMatcher
+        # every measurement of ours and of the OpenCV twin's tracker, timed in alternating rounds
+        measures = {}
+        for impl, matcher in impls.items():
+            for kernel, prm, fn in _measurements(FusionTracker, matcher, vis, ac_full, aligned, box, T, params):
+                measures.setdefault(kernel, (prm, {}))[1][impl] = fn
+        for kernel, (prm, fns) in measures.items():
+            timing = time_interleaved(fns, repeats=repeats, warmup=1, min_time=min_time)
+            for impl in fns:
+                results.append(record(SUITE, kernel, impl, label, timing[impl], T, "frames/s", prm, pixels=H * W,
+                                      source=impls[impl]))
         if references_wanted():
             timing = time_call(lambda: aligned.frames(1, T + 1), repeats=repeats, warmup=1, min_time=min_time,
                                sync=False)
