@@ -13,6 +13,9 @@ slow):
   ``maximum/minimum_filter1d`` / ``uniform_filter1d`` over trailing windows, the per-frame count,
   centroid and box in NumPy.
 
+Ours is timed at the sizes from :data:`INTERLEAVE_FROM` up in alternating rounds (one call of each
+size per round), so that their pixels/s compare; smaller sizes alone.
+
 Run with ``vibrotrack bench vibration`` (``--quick``, ``--arch``, ``--sizes``).
 """
 
@@ -22,7 +25,7 @@ import numpy as np
 import scipy.ndimage as ndi
 import scipy.signal as signal
 
-from vibrotrack.bench.records import record, references_wanted, time_call
+from vibrotrack.bench.records import record, references_wanted, time_call, time_interleaved
 
 FS, F0, HW, N0, NF = 2000.0, 110.0, 10.0, 18, 72
 SIZES = (64, 128, 256, 512, 1024, 2048)
@@ -176,28 +179,63 @@ def roofline_work(record):
     return {"unit": "pixel-frame", "units_per_item": record["pixels"], "bytes": nbytes, "ops": ops}
 
 
-def _bench_one(n, quick):
+#: Sizes from which ours is timed in alternating rounds (:func:`~vibrotrack.bench.records.time_interleaved`):
+#: their per-pixel state (~0.6 kB a pixel, 155 MB at 512x512) cannot stay in the cache between calls
+#: anyway, and alternating lets their pixels/s be compared (2048x2048 against 512x512) without the
+#: host's slow spells falling on one size's block of calls. Smaller sizes are timed alone, their
+#: state warm in the cache between calls as in a real stream.
+INTERLEAVE_FROM = 512
+
+
+def _params(T):
+    return {"dtype": "uint8", "fs": FS, "f0": F0, "half_width": HW, "sections": 2, "n0": N0, "nf": NF,
+            "chunk_frames": T}
+
+
+def _sos():
+    return signal.butter(2, [F0 - HW, F0 + HW], btype="bandpass", fs=FS, output="sos")
+
+
+def _time_ours(sizes, quick):
+    """``{n: record}`` of ours at each of ``sizes``: each a stream that has seen its first chunk
+    (compilation, allocation, fresh state: reported apart), then timed alone (one size) or in
+    alternating rounds (several)."""
     from vibrotrack import kernels
+
+    feats, frames, first = {}, {}, {}
+    for n in sizes:
+        T = _chunk_frames(n, quick)
+        frames[n] = _frames(n, T)  # fed again and again: a stream whose content repeats every T frames
+        feats[n] = kernels.VibrationFeature(_sos(), (n, n), N0, NF, 30, 0.5)
+        t0 = time.perf_counter()
+        feats[n].process(frames[n])
+        first[n] = time.perf_counter() - t0
+    fns = {n: (lambda n=n: feats[n].process(frames[n])) for n in sizes}
+    if len(sizes) == 1:
+        timings = {sizes[0]: time_call(fns[sizes[0]], repeats=5, warmup=1, min_time=0.0 if quick else 2.0)}
+    else:
+        timings = {n: {**t, "interleaved": [f"{m}x{m}" for m in sizes if m != n]}
+                   for n, t in time_interleaved(fns, repeats=7, warmup=1).items()}
+    out = {}
+    for n in sizes:
+        T = frames[n].shape[0]
+        out[n] = record("vibration", "VibrationFeature", "taichi", f"{n}x{n}", timings[n], T, "frames/s",
+                        params=_params(T), compile_s=max(first[n] - timings[n]["median_s"], 0.0), pixels=n * n)
+    return out
+
+
+def _bench_one(n, quick, ours=None):
+    """Records of size ``n``: ours (timed here unless ``ours`` is given) and the references."""
     from vibrotrack.kernels import reference as ref
 
-    sos = signal.butter(2, [F0 - HW, F0 + HW], btype="bandpass", fs=FS, output="sos")
+    sos = _sos()
     T = _chunk_frames(n, quick)
-    frames = _frames(n, T)  # fed again and again: a stream whose content repeats every T frames
-    params = {"dtype": "uint8", "fs": FS, "f0": F0, "half_width": HW, "sections": 2, "n0": N0, "nf": NF,
-              "chunk_frames": T}
-    out = []
-    feat = kernels.VibrationFeature(sos, (n, n), N0, NF, 30, 0.5)
-    t0 = time.perf_counter()
-    feat.process(frames)  # first chunk: compilation, allocation, fresh state
-    first = time.perf_counter() - t0
-    timing = time_call(lambda: feat.process(frames), repeats=5, warmup=1,
-                       min_time=0.0 if quick else 2.0)
-    out.append(record("vibration", "VibrationFeature", "taichi", f"{n}x{n}", timing, T, "frames/s",
-                      params=params, compile_s=max(first - timing["median_s"], 0.0), pixels=n * n))
-    del feat  # its state (2.4 GB at 2048x2048), before the references make theirs
+    params = _params(T)
+    # ours first, then its state (2.4 GB at 2048x2048) is freed before the references make theirs
+    out = [ours if ours is not None else _time_ours([n], quick)[n]]
     if references_wanted():
         Tr = int(max(2, min(T, (2**19 if quick else 2**21) // (n * n))))
-        rchunk = frames[:Tr]
+        rchunk = _frames(n, Tr)  # the first Tr frames of the stream above (the same generator)
         for impl, source in (("scipy", ref.VibrationFeature), ("scipy-f32", WholeArrayFeature)):
             peer = source(sos, (n, n), N0, NF, 30, 0.5) if impl == "scipy" else source(sos, N0, NF, 30, 0.5)
             peer.process(rchunk)
@@ -209,10 +247,14 @@ def _bench_one(n, quick):
 
 def run_suite(quick=False, sizes=None):
     """Benchmark records (:func:`vibrotrack.bench.records.record`) for the given frame sizes (default:
-    :data:`SIZES`, or :data:`QUICK_SIZES` when ``quick``)."""
+    :data:`SIZES`, or :data:`QUICK_SIZES` when ``quick``); sizes from :data:`INTERLEAVE_FROM` up are
+    timed in alternating rounds."""
     if sizes is None:
         sizes = QUICK_SIZES if quick else SIZES
+    sizes = [int(n) for n in sizes]
+    big = [n for n in sizes if n >= INTERLEAVE_FROM] if not quick else []
+    ours = _time_ours(big, quick) if len(big) > 1 else {}
     results = []
     for n in sizes:
-        results += _bench_one(int(n), quick)
+        results += _bench_one(n, quick, ours.get(n))
     return results
