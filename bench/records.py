@@ -52,27 +52,9 @@ def time_call(fn, repeats=5, warmup=1, min_time=0.0, sync=True):
     dict
         ``first_s``, ``median_s``, ``q1_s``, ``q3_s``, ``iqr_s``, ``runs_s`` (list).
     """
-    first = None
-    for i in range(max(warmup, 0)):
-        t0 = time.perf_counter()
-        fn()
-        if sync:
-            _sync()
-        if i == 0:
-            first = time.perf_counter() - t0
-    runs = []
-    total = 0.0
-    while len(runs) < repeats or total < min_time:
-        t0 = time.perf_counter()
-        fn()
-        if sync:
-            _sync()
-        dt = time.perf_counter() - t0
-        runs.append(dt)
-        total += dt
-    q1, med, q3 = np.percentile(runs, [25, 50, 75])
-    return {"first_s": first, "median_s": float(med), "q1_s": float(q1), "q3_s": float(q3),
-            "iqr_s": float(q3 - q1), "runs_s": [float(r) for r in runs]}
+    timing = time_interleaved({"call": fn}, repeats=repeats, warmup=warmup, min_time=min_time, sync=sync)["call"]
+    del timing["interleaved"]  # nothing alternated with it
+    return timing
 
 
 def time_interleaved(fns, repeats=5, warmup=1, min_time=0.0, sync=True):
