@@ -33,6 +33,15 @@ import taichi as ti
 
 from .. import _backend
 
+#: Taichi compile options of every vibration kernel: IEEE float32 arithmetic, no fast math. With
+#: Taichi's default fast math LLVM may reassociate and fuse multiply-adds across the unrolled
+#: iterations of a kernel's frame loop, so the same frame's numbers depend on where a chunk began:
+#: on an AMD EPYC (Zen 3, AVX2) the IIR's output of frames cut 1, 1, 2, 7, 1, 30 differed from the
+#: one-pass output in the last bit from frame 2 on, and the fused kernel's from the per-stage
+#: kernels'. Without it the numbers are those of the written operations on every host (cost there:
+#: the fused kernel at 512x512 uint8 ran at 0.90x the frames/s, in alternating rounds).
+EXACT_MATH = {"fast_math": False}
+
 #: Largest finite float32, used as "empty" for running max/min (fast-math code must not see inf).
 BIG = float(np.finfo(np.float32).max)
 BIG_I = 2**31 - 1

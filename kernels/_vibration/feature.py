@@ -55,9 +55,12 @@ def _int_k(dtype, nf):
 #:
 #: The correlation kernels keep both passes: without the CFG pass they compile no faster and run up
 #: to 2.2x slower.
+#:
+#: Both compile without fast math (:data:`~.core.EXACT_MATH`), like the per-stage kernels, so that
+#: their numbers are the per-stage kernels' on every host and any chunking.
 _LAYOUTS = {
-    256: (8, {"cfg_optimization": False}),
-    512: (16, {"cfg_optimization": False, "advanced_optimization": False}),
+    256: (8, {"cfg_optimization": False, **core.EXACT_MATH}),
+    512: (16, {"cfg_optimization": False, "advanced_optimization": False, **core.EXACT_MATH}),
 }
 
 

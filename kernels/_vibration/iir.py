@@ -6,7 +6,7 @@ import numpy as np
 import scipy.signal as signal
 import taichi as ti
 
-from .._backend import ensure_init
+from .._backend import compile_options, ensure_init
 from .._validate import as_frames, check_sos
 from . import core
 from .contract import check_zi
@@ -93,6 +93,7 @@ def sosfilt_frames(sos, frames, zi=None):
     G = fr.shape[1]
     z = np.ascontiguousarray(z.reshape(G, 2 * ns, L))
     out = np.empty((T, G, L), np.float32)
-    _iir_kernel(ns, L, core.ti_dtype(frames.dtype))(fr, core.sos_coefficients(sos), z, out)
+    with compile_options(**core.EXACT_MATH):
+        _iir_kernel(ns, L, core.ti_dtype(frames.dtype))(fr, core.sos_coefficients(sos), z, out)
     zf = core.state_from_groups(z.reshape(G, ns, 2, L), (H, W), 1)
     return core.from_groups(out, (H, W)), zf

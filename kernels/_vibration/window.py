@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
-from .._backend import ensure_init
+from .._backend import compile_options, ensure_init
 from .._validate import as_frames, check_state_shape, check_window
 from . import core
 
@@ -127,7 +127,8 @@ def _move(kind, frames, n, state):
             raise ValueError(f"state was made on another backend layout {buf.shape}; expected {(G, rows, n, L)}")
         seen, fresh = state.frames_seen, 0
     out = np.empty((T, G, L), np.float32)
-    _window_kernel(kind, L, core.ti_dtype(frames.dtype))(fr, buf, pref, out, n, seen % n, fresh)
+    with compile_options(**core.EXACT_MATH):
+        _window_kernel(kind, L, core.ti_dtype(frames.dtype))(fr, buf, pref, out, n, seen % n, fresh)
     out = core.from_groups(out, (H, W))
     if kind != "mean" and frames.dtype != np.float32:
         out = out.astype(frames.dtype)  # extrema of integers are integers: exact

@@ -4,9 +4,11 @@
 48 x 64 acoustic stream: a textured target that is occluded while a copy of it shows elsewhere,
 a look-alike, the target falling silent while another source sounds) and the outputs of the
 paper-rule tracker on it, in several configurations (:data:`CONFIGS`), for the OpenCV twin matcher
-(``kernels.reference.TemplateMatcher``, deterministic: compared exactly) and the default Taichi
-matcher (positions and gate decisions exactly; scores, spreads and weights to float32 rounding,
-since the kernel's summation order depends on the arch).
+(``kernels.reference.TemplateMatcher``) and the default Taichi matcher. Positions and gate decisions
+are compared exactly; scores, spreads, weights and boxes to float32 rounding: the Taichi kernel's
+summation order depends on the arch, and OpenCV picks its SIMD code by the CPU (the twin's numbers
+differ in the last float32 bits between a Xeon with AVX-512, where the file was written, and an AMD
+EPYC with AVX2: boxes by up to 1.3e-6 px, weights by 1.3e-7).
 
 The file was written by :func:`expected` (``python tests/pipeline/fusion/test_paper_fusion_regression.py``) from
 the tracker of docs/method.md §2 before the adaptive rule was added beside it; regenerate it only
@@ -121,12 +123,12 @@ def test_paper_rule_reproduces_stored_outputs(stored, matcher, config):
     kw = {**CONFIGS[config], "fusion": "paper"}
     boxes, weights, mods = run(_matchers()[matcher], kw, stored["visible"], stored["acoustic"], stored["box"])
     key = f"{matcher}/{config}"
+    np.testing.assert_array_equal(mods[..., [0, 1, 5]], stored[f"{key}/mods"][..., [0, 1, 5]])
     if matcher == "reference":
-        np.testing.assert_array_equal(boxes, stored[f"{key}/boxes"])
-        np.testing.assert_array_equal(weights, stored[f"{key}/weights"])
-        np.testing.assert_array_equal(mods, stored[f"{key}/mods"])
+        np.testing.assert_allclose(boxes, stored[f"{key}/boxes"], rtol=1e-6, atol=1e-5)
+        np.testing.assert_allclose(weights, stored[f"{key}/weights"], rtol=1e-5, atol=1e-6)
+        np.testing.assert_allclose(mods[..., 2:5], stored[f"{key}/mods"][..., 2:5], rtol=1e-5, atol=1e-6)
     else:
-        np.testing.assert_array_equal(mods[..., [0, 1, 5]], stored[f"{key}/mods"][..., [0, 1, 5]])
         np.testing.assert_allclose(mods[..., 2:5], stored[f"{key}/mods"][..., 2:5], rtol=1e-4, atol=1e-5)
         np.testing.assert_allclose(weights, stored[f"{key}/weights"], rtol=1e-4, atol=1e-5)
         np.testing.assert_allclose(boxes, stored[f"{key}/boxes"], rtol=0, atol=1e-3)
