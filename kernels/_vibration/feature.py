@@ -106,7 +106,12 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
 
     @ti.func
     def vmin(a, b):
-        return ti.select(a < b, a, b)
+        # the same comparison as vmax (``b > a`` is ``a < b`` for every input, NaN included): with
+        # ``a < b`` LLVM's SLP vectoriser fused the filtered signal's running max and min into one
+        # 16-lane operation of mixed predicates, about 25 shuffle instructions a frame (AVX2 code
+        # read with llc -mcpu=znver3); with one predicate the min is one vminps and the max a
+        # compare, a blend and a few shuffles
+        return ti.select(b > a, a, b)
 
     @ti.func
     def getr(m: ti.template(), r):
@@ -175,15 +180,29 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
             sKi = ti.cast(pk, ti.i32)
             j = j0
             jf = jf0
-            for t in range(frames.shape[0]):
+            # Loop-invariant arguments in locals: read inside the frame loop, LLVM reloads them (and
+            # the filter coefficients) every frame, since the loop's stores to ndarrays might alias them.
+            cf = ti.Matrix.zero(ti.f32, NS, 5)
+            for s_ in ti.static(range(NS)):
+                for c_ in ti.static(range(5)):
+                    cf[s_, c_] = coef[s_, c_]
+            n_frames = frames.shape[0]
+            fill_first = 0
+            if fresh != 0:
+                fill_first = 1
+            first_valid = valid_from
+            nfd = nf_div
+            th1 = theta1
+            th2 = theta2
+            for t in range(n_frames):
                 x = frames[t, gi]
                 g = ti.cast(x, ti.f32)
                 for s_ in ti.static(range(NS)):
-                    out = coef[s_, 0] * g + getr(z, 2 * s_)
-                    setr(z, 2 * s_, coef[s_, 1] * g - coef[s_, 3] * out + getr(z, 2 * s_ + 1))
-                    setr(z, 2 * s_ + 1, coef[s_, 2] * g - coef[s_, 4] * out)
+                    out = cf[s_, 0] * g + getr(z, 2 * s_)
+                    setr(z, 2 * s_, cf[s_, 1] * g - cf[s_, 3] * out + getr(z, 2 * s_ + 1))
+                    setr(z, 2 * s_ + 1, cf[s_, 2] * g - cf[s_, 4] * out)
                     g = out
-                if fresh != 0 and t == 0:
+                if fill_first != 0 and t == 0:
                     # history = copies of the first values; I_A = g_A = 0 there, so K and G sums are 0
                     for k in range(n0):
                         setr(bx, k, x)
@@ -255,10 +274,10 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                         sk = getr(bm, jf + 1) + sk
                     pG = sg
                     sg = getr(bm, GOFF + jf + 1) + sg
-                # divide by a runtime value, as move_mean does: Taichi's fast math turns division by a
-                # compile-time constant into a multiplication by its reciprocal (last-bit differences)
-                kk = sk / nf_div
-                gg = sg / nf_div
+                # divide by a runtime value, as move_mean does (the same quotients bit for bit; a
+                # compile-time constant could become a multiplication by its reciprocal)
+                kk = sk / nfd
+                gg = sg / nfd
                 j += 1
                 if j == n0:
                     j = 0
@@ -267,8 +286,8 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                     jf = 0
                 pos = kk > 0.0
                 ratio = ti.select(pos, gg / ti.select(pos, kk, 1.0), 0.0)
-                v = (kk > theta1) & (ratio > theta2) & ok
-                if t < valid_from:
+                v = (kk > th1) & (ratio > th2) & ok
+                if t < first_valid:
                     v = ti.Vector.zero(ti.i32, L)
                 cnt = v.sum()
                 if cnt > 0:
