@@ -40,22 +40,37 @@ SUITE = "fusion"
 DEFAULT_SIZES = ["640x480"]
 QUICK_SIZES = ["160x120"]
 CHUNK = 16
+#: Frames tracked per timed call: one period of the scene's motion (:func:`_scene`).
+FRAMES_PER_CALL = 64
 ACOUSTIC_SHAPE = (36, 48)
 FPS_VIDEO, FPS_ACOUSTIC = 30.0, 12.0
 
 
 def _scene(H, W, T, rng):
-    """RGB frames with a textured target moving over a textured background, and coarse acoustic maps."""
+    """RGB frames with a textured target moving over a textured background, and coarse acoustic maps.
+
+    ``T`` frames of which frames ``1..T-1`` are one period of the motion (target and camera), so that
+    frame 1 follows frame ``T-1`` as frame ``T-1`` follows ``T-2``: the timed calls track frames
+    ``1..T-1`` again and again, and the tracker sees one continuous stream. At 640 x 480 and
+    ``T - 1 = 64`` the target moves at up to ~10 px a frame (0.37 frame diagonals per second at 30
+    fps) and accelerates by up to ~0.9 px a frame^2, inside the adaptive rule's default motion
+    envelope (``max_speed`` 0.5, ``acceleration`` 1.0), so that the timings are those of tracking.
+    (A scene whose target crossed the frame at 20 px a frame within each 16-frame call, then jumped
+    back, was outside it: the adaptive rule lagged, coasted and re-acquired over the whole frame,
+    10-22 ms a frame against 4-5 ms while tracking, measured on a 2-core AMD EPYC.)
+    """
     bw, bh = max(8, W // 10), max(6, H // 10)
     base = rng.integers(0, 120, (H + 64, W + 64, 3), dtype=np.uint8)
     tex = rng.integers(80, 256, (bh, bw, 3), dtype=np.uint8)
     vis = np.empty((T, H, W, 3), np.uint8)
     path = []
+    period = max(T - 1, 1)
     for t in range(T):
-        dx, dy = int(8 * np.sin(t / 7)), int(6 * np.cos(t / 9))  # slow camera wobble
+        ph = 2 * np.pi * (t - 1) / period
+        dx, dy = int(round(8 * np.sin(ph))), int(round(6 * np.cos(ph)))  # camera wobble
         vis[t] = base[32 + dy:32 + dy + H, 32 + dx:32 + dx + W]
-        x = int(W * 0.2 + (W * 0.5) * t / max(T - 1, 1))
-        y = int(H * 0.4 + H * 0.1 * np.sin(t / 5))
+        x = int(round(W * 0.45 + W * 0.125 * np.sin(ph)))
+        y = int(round(H * 0.4 + H * 0.05 * np.sin(2 * ph)))
         vis[t, y:y + bh, x:x + bw] = tex
         path.append((x, y))
     Ta = int(np.ceil(T * FPS_ACOUSTIC / FPS_VIDEO)) + 1
@@ -134,7 +149,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
 
     rng = np.random.default_rng(5)
     results = []
-    T = 8 if quick else CHUNK
+    T = 8 if quick else FRAMES_PER_CALL
     min_time = 0.0 if quick else 1.0
     for H, W in square_sizes(sizes, QUICK_SIZES if quick else DEFAULT_SIZES):
         vis, ac_small, box = _scene(H, W, T + 1, rng)
