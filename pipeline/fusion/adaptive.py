@@ -258,6 +258,11 @@ class AdaptiveParameters:
         return 1.0 - math.exp(-1.0 / (self.fps * memory_s))
 
 
+def _clip01(x):
+    """``x`` (a Python float) clipped to ``[0, 1]``; NaN stays NaN, as with ``np.clip``."""
+    return min(max(float(x), 0.0), 1.0)
+
+
 def surface_peaks(surface, k, rx, ry, first=None):
     """Up to ``k`` local maxima of a correlation surface, best first, at least ``rx, ry`` apart.
 
@@ -662,7 +667,7 @@ class AdaptiveFusion:
             return 1.0
         p = self.params
         ref = max(m.snr_ref if m.snr_ref is not None else snr, p.empty_contrast_db + 1.0)
-        return float(np.clip((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db), 0, 1))
+        return _clip01((snr - p.empty_contrast_db) / (ref - p.empty_contrast_db))
 
     def _level_and_sharpness(self, m, cand, c):
         """``(contrast dB or None, level term, sharpness term)`` of candidate ``c`` of ``cand``: the
@@ -679,7 +684,7 @@ class AdaptiveFusion:
         """The sharpness term of a peak height ``z``: over the modality's reference ``z`` (before
         there is one, ``z`` is its own reference), clipped to ``[0, 1]``."""
         zref = m.z_ref if m.z_ref is not None else max(z, 1e-6)
-        return float(np.clip(z / zref, 0, 1)) if zref > 0 else 0.0
+        return _clip01(z / zref) if zref > 0 else 0.0
 
     def _ambiguity(self, cand, c, rivals, weight):
         """The ambiguity term of candidate ``c``: the best distinct competitor (farther than half the box
@@ -687,7 +692,7 @@ class AdaptiveFusion:
         zs, pos = np.clip(cand["z"], 0, None), cand["pos"]
         far = np.hypot(*(pos - pos[c]).T) > 0.5 * self.diag
         r = float(np.max(np.where(far & rivals, zs * weight, 0.0))) / (zs[c] * weight[c])
-        return float(np.clip((1.0 - r) / (1.0 - self.params.rival_ratio), 0, 1))
+        return _clip01((1.0 - r) / (1.0 - self.params.rival_ratio))
 
     def _evidence(self, m, cand, c):
         """What candidate ``c`` of ``cand`` shows, the motion prior aside: ``level x sharpness x
@@ -858,12 +863,12 @@ class AdaptiveFusion:
         res, cands = [r for r, _ in measured], [c for _, c in measured]
         opinions = [self._own_opinion(m, c) for m, c in zip(self.mods, cands)]
         reseed = None if lost else self._parting(res, cands, opinions)
-        conf = np.array([float(np.prod([t[k] for k in TERMS])) for _, t, _ in res])
+        conf = np.array([math.prod(t[k] for k in TERMS) for _, t, _ in res], np.float64)
         if reseed is not None:  # the parting modality alone, weight 1 (its state replaces the update below)
             conf = np.where(np.arange(len(conf)) == reseed, max(conf[reseed], 1e-12), 0.0)
         if lost:  # re-acquisition: only a confident candidate, the reliability record aside
-            own = np.array([float(np.prod([t[k] for k in TERMS if k not in ("reliability", "motion")]))
-                            for _, t, _ in res])
+            own = np.array([math.prod(t[k] for k in TERMS if k not in ("reliability", "motion"))
+                            for _, t, _ in res], np.float64)
             conf = np.where(own >= p.reacquire_confidence, own, 0.0)
         mode = "fused"
         pos = np.array([[i["x"], i["y"]] for i, _, _ in res])

@@ -29,6 +29,24 @@ def chi2_gate(probability):
     return -2.0 * math.log(1.0 - p)
 
 
+#: White acceleration over one frame, ``G = (1/2, 1)^T (1/2, 1)`` per axis, state ``(x, y, vx, vy)``.
+_G = np.array([[0.25, 0, 0.5, 0], [0, 0.25, 0, 0.5], [0.5, 0, 1, 0], [0, 0.5, 0, 1]], np.float64)
+
+
+def _transition(a):
+    """State transition over one frame with the velocity scaled by ``a``."""
+    return np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, a, 0], [0, 0, 0, a]], np.float64)
+
+
+def _inverse2(cov, variance):
+    """``(cov[:2, :2] + variance * I)^-1`` in closed form (the 2 x 2 innovation covariance; a
+    LAPACK call costs more than the arithmetic here, and the tracker calls this several times a frame)."""
+    a, b = cov[0, 0] + variance, cov[0, 1]
+    c, d = cov[1, 0], cov[1, 1] + variance
+    det = a * d - b * c
+    return np.array([[d, -b], [-c, a]]) / det
+
+
 class ConstantVelocity:
     """Kalman filter of a point moving with a nearly constant velocity.
 
@@ -59,6 +77,7 @@ class ConstantVelocity:
         self.decay = float(velocity_decay)
         self.max_var = float(max_std) ** 2
         self._measured = True
+        self._F = {True: _transition(1.0), False: _transition(self.decay)}  # after a measurement / not
 
     @property
     def position(self):
@@ -70,12 +89,9 @@ class ConstantVelocity:
 
     def predict(self):
         """Advance one frame; returns the predicted position ``(2,)``."""
-        a = 1.0 if self._measured else self.decay
-        F = np.array([[1, 0, 1, 0], [0, 1, 0, 1], [0, 0, a, 0], [0, 0, 0, a]], np.float64)
-        # white acceleration over one frame: G = (1/2, 1)^T per axis
-        G = np.array([[0.25, 0, 0.5, 0], [0, 0.25, 0, 0.5], [0.5, 0, 1, 0], [0, 0.5, 0, 1]], np.float64)
+        F = self._F[self._measured]  # the velocity decays only while no measurement arrives
         self.state = F @ self.state
-        self.cov = F @ self.cov @ F.T + self.q * G
+        self.cov = F @ self.cov @ F.T + self.q * _G
         for i in (0, 1):
             if self.cov[i, i] > self.max_var:
                 s = math.sqrt(self.max_var / self.cov[i, i])
@@ -87,14 +103,12 @@ class ConstantVelocity:
     def mahalanobis2(self, points, variance):
         """Squared Mahalanobis distances ``(K,)`` of measurements ``(K, 2)`` with isotropic
         measurement ``variance`` (pixels^2) from the current prediction."""
-        S = self.cov[:2, :2] + np.eye(2) * float(variance)
         d = np.atleast_2d(np.asarray(points, np.float64)) - self.state[:2]
-        return np.einsum("ki,ij,kj->k", d, np.linalg.inv(S), d)
+        return np.einsum("ki,ij,kj->k", d, _inverse2(self.cov, float(variance)), d)
 
     def update(self, z, variance):
         """Take a measured position ``z`` ``(2,)`` with isotropic ``variance`` (pixels^2)."""
-        S = self.cov[:2, :2] + np.eye(2) * float(variance)
-        K = self.cov[:, :2] @ np.linalg.inv(S)
+        K = self.cov[:, :2] @ _inverse2(self.cov, float(variance))
         self.state = self.state + K @ (np.asarray(z, np.float64) - self.state[:2])
         self.cov = (np.eye(4) - K @ np.eye(2, 4)) @ self.cov
         self._measured = True
