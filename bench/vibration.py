@@ -183,7 +183,10 @@ def roofline_work(record):
 #: their per-pixel state (~0.6 kB a pixel, 155 MB at 512x512) cannot stay in the cache between calls
 #: anyway, and alternating lets their pixels/s be compared (2048x2048 against 512x512) without the
 #: host's slow spells falling on one size's block of calls. Smaller sizes are timed alone, their
-#: state warm in the cache between calls as in a real stream.
+#: state warm in the cache between calls as in a real stream. Alternating is not free for the
+#: smallest of them: on a 2-core AMD EPYC (Zen 3) 512x512 ran at 1847 frames/s alternating with
+#: 1024x1024 and at 2118 alone (one process, 9 rounds each), so the 512x512 record is a little
+#: below what one stream of that size gets.
 INTERLEAVE_FROM = 512
 
 
