@@ -187,9 +187,7 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                 for c_ in ti.static(range(5)):
                     cf[s_, c_] = coef[s_, c_]
             n_frames = frames.shape[0]
-            fill_first = 0
-            if fresh != 0:
-                fill_first = 1
+            fill_first = fresh
             first_valid = valid_from
             nfd = nf_div
             th1 = theta1
