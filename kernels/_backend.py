@@ -71,6 +71,46 @@ def _ti():
     return ti
 
 
+#: Bound of :func:`memoize_frontend_positions`'s table (entries; each a few hundred bytes).
+_POSITIONS_MAX = 200_000
+
+
+def memoize_frontend_positions():
+    """Make Taichi's frontend format each source position once instead of once per visit.
+
+    Taichi 1.7.4's AST transformer formats the source position of every statement and expression
+    it visits (file, line and a caret line, wrapped with ``textwrap``) to attach to the IR for its
+    error messages. A ``ti.func`` is transformed again at every call site and inside every
+    ``ti.static`` unrolled iteration, so the same few thousand nodes are formatted hundreds of
+    thousands of times: in the one-launch correlation kernel 60 % of the frontend's time, which
+    every process pays again (the frontend runs before Taichi looks in its offline cache). This
+    wraps ``ASTTransformerContext.get_pos_info`` in a table keyed by everything the text depends on
+    (file, offsets, function name, node type and span, the spanned source lines): the same strings,
+    so the same IR, error messages and offline-cache keys. Called by :func:`init`; idempotent.
+    """
+    from taichi.lang.ast import ast_transformer_utils
+
+    ctx_type = ast_transformer_utils.ASTTransformerContext
+    original = ctx_type.get_pos_info
+    if getattr(original, "memoized_by_vibrotrack", False):
+        return
+    table = {}
+
+    @functools.wraps(original)
+    def get_pos_info(self, node):
+        key = (self.file, self.lineno_offset, self.indent, self.func.func.__name__, type(node), node.lineno,
+               node.end_lineno, node.col_offset, node.end_col_offset, tuple(self.src[node.lineno - 1:node.end_lineno]))
+        info = table.get(key)
+        if info is None:
+            if len(table) >= _POSITIONS_MAX:
+                table.clear()
+            info = table[key] = original(self, node)
+        return info
+
+    get_pos_info.memoized_by_vibrotrack = True
+    ctx_type.get_pos_info = get_pos_info
+
+
 def _ti_arch(name):
     ti = _ti()
     return {"cpu": ti.cpu, "cuda": ti.cuda, "vulkan": ti.vulkan, "metal": ti.metal, "gpu": ti.gpu}[name]
@@ -260,6 +300,7 @@ def init(arch=None, **ti_kwargs):
                 f"arch {arch!r} is not available on this machine (no driver or device for it); "
                 "`vibrotrack info` lists the archs that initialise here")
         ti = _ti()
+        memoize_frontend_positions()
         kwargs = {"default_fp": ti.f32, "default_ip": ti.i32, "log_level": ti.WARN}
         if ti_kwargs.get("offline_cache", True) and "offline_cache_file_path" not in ti_kwargs:
             kwargs["offline_cache_file_path"] = kernel_cache_path()

@@ -28,7 +28,10 @@ from .core import ALIGN, LANES, MAX_ITEM_ITERATIONS, aligned_zeros, worker_count
 from .denominators import col_sums_kernel, inv_std_kernel, inv_std_kernel_x, row_sums_kernel
 from .direct import direct_kernel
 from .spectral import (
+    FLAG_STATS,
+    FLAG_TEMPLATE,
     GEOM_LEN,
+    PIPELINE_FLAGS,
     PIPELINE_MIN_PIXELS,
     cols_kernel,
     cols_kernel_v,
@@ -94,7 +97,8 @@ class TemplateMatcher(MatcherBase):
     -----
     Construction computes the template's zero-mean channels, their norms and (FFT path) their
     spectra once, and allocates the work buffers; :meth:`surface` then costs only the per-frame
-    work. Use it from the thread that initialised Taichi.
+    work (on the CPU with frames of 256 x 256 and up the spectra are computed inside the first
+    surface's launch). Use it from the thread that initialised Taichi.
     """
 
     def __init__(self, template, image_shape, *, method="auto", _shared=False):
@@ -122,7 +126,9 @@ class TemplateMatcher(MatcherBase):
                 f"item, more than the {current_arch()} backend runs reliably here (Mesa lavapipe stops "
                 f"shader loops after ~65k iterations); use method='fft' or 'auto'")
         if self.method == "fft":
-            self._prepare_fft(defer=_shared)  # one-shot: the transform in the frame's launch
+            # on the CPU one-launch path the template's transform runs in the first frame's launch
+            # (one compiled kernel for the geometry instead of two)
+            self._prepare_fft(defer=True)
 
     def _template_stats(self):
         """The template's zero-mean channels, their means and inverse norms, and ``.method``."""
@@ -199,13 +205,13 @@ class TemplateMatcher(MatcherBase):
             self._bufs[key] = (ti.Vector.ndarray(LANES, ti.f32, shape=(planes * -(-N0 // LANES) * 2 * N1,)),)
         return self._bufs[key]
 
-    def _fft_kernels(self, template_mode=False, elem=None, stats=False):
+    def _fft_kernels(self, template_mode=False, elem=None):
         """(rows forward, columns, rows inverse) kernels and the context to launch them in (``elem``:
         the CPU kernels' frame dtype)."""
         g, L = self._g, self._L
         if self._vec:
             return (rows_fwd_kernel_v(g["N0"], g["N1"], L, elem), cols_kernel_v(g["N0"], g["N1"], template_mode, L),
-                    rows_inv_kernel_v(g["N0"], g["N1"], L, self._C, stats), _fft.vector_codegen())
+                    rows_inv_kernel_v(g["N0"], g["N1"], L, self._C), _fft.vector_codegen())
         return (rows_fwd_kernel(g["N1"], L), cols_kernel(g["N0"], g["N1"], template_mode, L),
                 rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
 
@@ -393,12 +399,13 @@ class TemplateMatcher(MatcherBase):
         if not self._vec:
             S1 = (self._scratch("s1", wk1, N1),)
             S3 = (self._scratch("s3", wk3, N1),)
-        rows_fwd, cols, rows_inv, ctx = self._fft_kernels(elem=frames.dtype.str, stats=partials is not None)
+        rows_fwd, cols, rows_inv, ctx = self._fft_kernels(elem=frames.dtype.str)
         with ctx:
             rows_fwd(frames if planes is None else planes, self._mu, *Z, *S1, *self._tw1, Tn, H, C, g["Wa"], g["xb"], g["Wb"], wk1)
             cols(*Z, self._Tre, self._Tim, S2, *self._tw0, P, C, H, oh, 1.0, wk2)
             if self._vec:
-                rows_inv(*Z, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *self._stats_args(partials))
+                rows_inv(*Z, *self._tw1, inv, self._rinv, out, Tn, oh, ow, g["owa"], wk3, *self._stats_args(partials),
+                         int(partials is not None))
             else:
                 rows_inv(*Z, *S3, *self._tw1, inv, self._rinv, out, Tn, C, oh, ow, g["owa"], wk3)
 
@@ -426,9 +433,10 @@ class TemplateMatcher(MatcherBase):
         pending, self._pending = self._pending, None
         S2 = self._scratch("s2", workers, N0)
         part = self._stats_args(partials)
-        kern = fft_pipeline_kernel_v(N0, N1, C, *variant, partials is not None, pending is not None, threads == 1)
+        kern = fft_pipeline_kernel_v(N0, N1, C, *variant, threads == 1)
         geom = np.zeros(GEOM_LEN, np.int32)
         geom[:15] = (Tn, H, W, h, w, nch, workers, g["Wa"], g["xb"], g["Wb"], oh, ow, g["owa"], *part[4:])
+        geom[PIPELINE_FLAGS] = (FLAG_STATS if partials is not None else 0) | (FLAG_TEMPLATE if pending is not None else 0)
         if "notemplate" not in self._bufs:
             self._bufs["notemplate"] = (aligned_zeros((1, 1, 1, LANES), np.float32), 0.0)
         extra = self._bufs["notemplate"]

@@ -40,7 +40,8 @@ from .core import LANES, arr1f, arr2d, arr2f, arr3f, planes_arg, vec_arr
 from .denominators import inv_std_kernel_x
 
 __all__ = ["fft_geometry", "rows_fwd_kernel", "cols_kernel", "rows_inv_kernel", "rows_fwd_kernel_v", "cols_kernel_v",
-           "rows_inv_kernel_v", "template_kernel_v", "fft_pipeline_kernel_v", "PIPELINE_MIN_PIXELS", "GEOM_LEN"]
+           "rows_inv_kernel_v", "template_kernel_v", "fft_pipeline_kernel_v", "PIPELINE_MIN_PIXELS", "GEOM_LEN",
+           "PIPELINE_FLAGS", "FLAG_STATS", "FLAG_TEMPLATE"]
 
 
 def fft_geometry(H, W, h, w):
@@ -360,20 +361,22 @@ def cols_kernel_v(N0, N1, template_mode, L):
 
 
 @functools.lru_cache(maxsize=None)
-def rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
+def rows_inv_kernel_v(N0, N1, L, C):
     """CPU form of :func:`rows_inv_kernel` for ``C`` channels: each channel's row group is
     transformed in place in ``Z``, then normalisation, clipping and the channel mean run on whole vectors (``inv`` in
-    row-group layout), and each output row group is written once. ``with_stats``: also the per-row
+    row-group layout), and each output row group is written once. ``stats`` (a run-time flag, so
+    that one compiled form serves surfaces with and without statistics): also the per-row
     partials of :func:`stats_kernel` (max and first argmax over columns [x0, x1), float64 sum and
     sum of squares in column order), from the values while they are in registers: the same numbers
     as running that kernel on the surface afterwards (scores are finite, so every row's range has a
-    maximum above the start value)."""
+    maximum above the start value). Without ``stats`` the ``rmax`` ... ``rsq`` arguments are not
+    touched (any ``(1, 1)`` arrays do)."""
     assert L == LANES
     run = _fft.inplace_func(N1, True)
     G0 = -(-N0 // L)  # row groups of a plane in Z
 
     @ti.func
-    def item(Z: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), oh, ow, owa, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1, it):
+    def item(Z: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), oh, ow, owa, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1, stats, it):
         G = (oh + L - 1) // L
         inv_c = 1.0 / C
         t = it // G
@@ -399,7 +402,7 @@ def rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
                     acc = s
                 else:
                     acc = acc + s
-            if ti.static(with_stats):
+            if stats:
                 d = ti.Vector([ti.cast(acc[l], ti.f64) for l in ti.static(range(L))])
                 vs = vs + d
                 vq = vq + d * d
@@ -413,7 +416,7 @@ def rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
                 for l in ti.static(range(L)):
                     if y0 + l < oh:
                         out[t, y0 + l, x] = acc[l]
-        if ti.static(with_stats):
+        if stats:
             for l in ti.static(range(L)):
                 if y0 + l < oh:
                     rmax[t, y0 + l] = vbest[l]
@@ -422,22 +425,22 @@ def rows_inv_kernel_v(N0, N1, L, C, with_stats=False):
                     rsq[t, y0 + l] = vq[l]
 
     @ti.func
-    def body(Z: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), T, oh, ow, owa, workers, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1):
+    def body(Z: ti.template(), twr: ti.template(), twi: ti.template(), inv: ti.template(), rinv: ti.template(), out: ti.template(), T, oh, ow, owa, workers, rmax: ti.template(), rarg: ti.template(), rsum: ti.template(), rsq: ti.template(), x0, x1, stats):
         G = (oh + L - 1) // L
         items = T * G
         spread = _parallel.spread(workers)
         for task in range(workers * spread):
             wkr, it = _parallel.spread_task(task, spread, items)
             while it < items:
-                item(Z, twr, twi, inv, rinv, out, oh, ow, owa, rmax, rarg, rsum, rsq, x0, x1, it)
+                item(Z, twr, twi, inv, rinv, out, oh, ow, owa, rmax, rarg, rsum, rsq, x0, x1, stats, it)
                 it += workers
 
     @ti.kernel
     def k(Z: vec_arr(1), twr: arr1f, twi: arr1f, inv: vec_arr(3),
           rinv: arr1f, out: arr3f, T: ti.i32, oh: ti.i32, ow: ti.i32, owa: ti.i32, workers: ti.i32,
           rmax: arr2f, rarg: ti.types.ndarray(dtype=ti.i32, ndim=2), rsum: arr2d, rsq: arr2d,
-          x0: ti.i32, x1: ti.i32):
-        body(Z, twr, twi, inv, rinv, out, T, oh, ow, owa, workers, rmax, rarg, rsum, rsq, x0, x1)
+          x0: ti.i32, x1: ti.i32, stats: ti.i32):
+        body(Z, twr, twi, inv, rinv, out, T, oh, ow, owa, workers, rmax, rarg, rsum, rsq, x0, x1, stats)
 
     k.item = item  # for the single-launch pipeline (fft_pipeline_kernel_v)
     return k
@@ -465,13 +468,18 @@ def template_kernel_v(N0, N1):
 
 
 #: Frames from this size up run the CPU FFT path as one launch (:func:`fft_pipeline_kernel_v`). It
-#: compiles once per geometry in ~10 s (then Taichi's offline cache keeps it), so small frames,
-#: where many geometries are common and the work is short, keep the separately compiled kernels.
+#: compiles once per transform size, channel count and dtype in ~10-25 s on a 2-core host (then
+#: Taichi's offline cache keeps it), so small frames, where many geometries are common and the
+#: work is short, keep the separately compiled kernels.
 PIPELINE_MIN_PIXELS = 256 * 256
 
-#: ``geom`` of the one-launch kernel: parameters in ``[0, _GEOM_CTR)``, then per stage a claim
-#: counter (``_GEOM_CTR + s``) and a done counter (``_GEOM_CTR + _STAGES + s``).
+#: ``geom`` of the one-launch kernel: parameters in ``[0, _GEOM_CTR)`` (the run-time flags at
+#: ``PIPELINE_FLAGS``), then per stage a claim counter (``_GEOM_CTR + s``) and a done counter
+#: (``_GEOM_CTR + _STAGES + s``).
 _GEOM_CTR = 16
+PIPELINE_FLAGS = 15
+#: bits of ``geom[PIPELINE_FLAGS]``: the per-row statistics; the template's spectrum in the launch
+FLAG_STATS, FLAG_TEMPLATE = 1, 2
 _STAGES = 8
 GEOM_LEN = _GEOM_CTR + 2 * _STAGES
 
@@ -495,7 +503,7 @@ def _wait(ctr: ti.template(), s: ti.template(), n):
 
 
 @functools.lru_cache(maxsize=None)
-def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template=False, serial=False):
+def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, serial=False):
     """The CPU FFT path (denominators, rows forward, columns, rows inverse) as one launch with one
     parallel loop. Each parallel loop costs ~75-250 us (Taichi's thread pool wakes its
     threads and the caller waits on a condition variable; on a VM a sleeping vCPU can be slow
@@ -513,15 +521,23 @@ def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template
     fixed half. A waiting participant spins (Taichi kernels cannot sleep): on a machine with more
     busy threads than cores a wait can last until the OS runs the participant it waits for.
     Stages: the denominators (independent: no wait), rows forward, columns (after
-    the rows), rows inverse (after the columns and the denominators). ``with_template``: the
-    template's spectrum first, rows then columns (one-shot :func:`match_template`; ``timg`` and
-    ``tscale`` describe it), which the frame's stages wait for. ``serial``: one participant,
-    the loop in the calling thread (``cpu_max_num_threads=1``: no thread pool at all)."""
+    the rows), rows inverse (after the columns and the denominators). With ``FLAG_TEMPLATE``: the
+    template's spectrum first, rows then columns (one-shot :func:`match_template` and template
+    updates; ``timg`` and ``tscale`` describe it), which the frame's stages wait for. With
+    ``FLAG_STATS``: the per-row statistics of the surface (:func:`rows_inv_kernel_v`).
+    ``serial``: one participant, the loop in the calling thread (``cpu_max_num_threads=1``: no
+    thread pool at all).
+
+    The two flags (``geom[PIPELINE_FLAGS]``) are read at run time, not compiled in: a form of this
+    kernel takes ~10-18 s to compile, and ~4 s of Taichi's Python frontend in every process (the
+    frontend runs even when the offline cache holds the compiled kernel), so one form serves a
+    tracker's surfaces, statistics and template updates instead of four. The branches are taken
+    once per stage or per output column, on a flag that is the same for the whole launch."""
     L = LANES
     den = inv_std_kernel_x(s, integer, elem).item
     rows_fwd = rows_fwd_kernel_v(N0, N1, L, elem).item
     cols = cols_kernel_v(N0, N1, False, L).item
-    rows_inv = rows_inv_kernel_v(N0, N1, L, C, with_stats).item
+    rows_inv = rows_inv_kernel_v(N0, N1, L, C).item
     t_rows = rows_fwd_kernel_v(N0, N1, L, "<f4").item
     t_cols = cols_kernel_v(N0, N1, True, L).item
     VS = ti.types.vector(LANES, ti.u32 if integer else ti.f64)
@@ -541,6 +557,8 @@ def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template
         # the integer parameters come in one array: Taichi's Python side costs ~5-10 us per argument
         T, H, W, h, w, nch, workers = geom[0], geom[1], geom[2], geom[3], geom[4], geom[5], geom[6]
         Wa, xb, Wb, oh, ow, owa, x0, x1 = geom[7], geom[8], geom[9], geom[10], geom[11], geom[12], geom[13], geom[14]
+        with_stats = geom[PIPELINE_FLAGS] & FLAG_STATS
+        with_template = geom[PIPELINE_FLAGS] & FLAG_TEMPLATE
         P = T * C
         n_den = P * nch
         n_rows = P * ((H + L - 1) // L)
@@ -553,7 +571,7 @@ def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template
         for task in range(workers * CPU_TASK):
             if task % CPU_TASK == 0:
                 wkr = task // CPU_TASK
-                if ti.static(with_template):
+                if with_template:
                     it = _claim(geom, T_ROWS)
                     while it < n_trows:
                         t_rows(timg, mu, Z, tw1r, tw1i, h, C, w, 0, 0, it)
@@ -564,7 +582,7 @@ def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template
                     den(img, inv, c1, c2, p1, p2, rbuf, H, W, h, w, nch, rtol, wkr, it)
                     _done(geom, DEN)
                     it = _claim(geom, DEN)
-                if ti.static(with_template):
+                if with_template:
                     _wait(geom, T_ROWS, n_trows)
                     it = _claim(geom, T_COLS)
                     while it < n_tcols:
@@ -587,7 +605,7 @@ def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, with_stats, with_template
                 _wait(geom, DEN, n_den)
                 it = _claim(geom, INV)
                 while it < n_inv:
-                    rows_inv(Z, tw1r, tw1i, inv, rinv, out, oh, ow, owa, rmax, rarg, rsum, rsq, x0, x1, it)
+                    rows_inv(Z, tw1r, tw1i, inv, rinv, out, oh, ow, owa, rmax, rarg, rsum, rsq, x0, x1, with_stats, it)
                     _done(geom, INV)
                     it = _claim(geom, INV)
 

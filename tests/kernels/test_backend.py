@@ -104,6 +104,57 @@ def test_compile_options_apply_inside_the_block_only(taichi_arch):
     assert cfg.cfg_optimization is before
 
 
+def test_frontend_positions_are_memoized_and_unchanged(taichi_arch):
+    """init makes Taichi's frontend format each source position once (memoize_frontend_positions):
+    a ti.func inlined twice and a static loop visit the same nodes again, and every answer is the
+    text Taichi's own formatter gives for that node; compile errors still point at the line."""
+    import taichi as ti
+    from taichi.lang.ast import ast_transformer_utils
+
+    ctx_type = ast_transformer_utils.ASTTransformerContext
+    memoized = ctx_type.get_pos_info
+    assert memoized.memoized_by_vibrotrack
+    original = memoized.__wrapped__
+    seen = []
+
+    def recording(self, node):
+        info = memoized(self, node)
+        seen.append((self, node, info))
+        return info
+
+    @ti.func
+    def twice(x):
+        y = x * 2.0
+        for k in ti.static(range(3)):
+            y = y + k
+        return y
+
+    @ti.kernel
+    def k(a: ti.types.ndarray(dtype=ti.f32, ndim=1)):
+        for i in range(a.shape[0]):
+            a[i] = twice(a[i]) + twice(1.0)
+
+    ctx_type.get_pos_info = recording
+    try:
+        a = ti.ndarray(ti.f32, shape=(4,))
+        k(a)
+    finally:
+        ctx_type.get_pos_info = memoized
+    assert a.to_numpy().tolist() == [3.0 + 5.0] * 4
+    nodes = {(n.lineno, n.col_offset, n.end_lineno, n.end_col_offset, type(n)) for _, n, _ in seen}
+    assert len(seen) > len(nodes)  # positions asked for again
+    for ctx, node, info in seen:
+        assert info == original(ctx, node)
+
+    @ti.kernel
+    def broken(a: ti.types.ndarray(dtype=ti.f32, ndim=1)):
+        a[0] = undefined_name  # noqa: F821
+
+    with pytest.raises(ti.TaichiNameError) as err:
+        broken(a)
+    assert f'File "{__file__}"' in str(err.value) and "undefined_name" in str(err.value) and "^" in str(err.value)
+
+
 def test_vector_width_read_from_cpuinfo_flags(tmp_path):
     from vibrotrack.kernels._backend import cpu_vector_bits, vector_bits_from_cpuinfo
 

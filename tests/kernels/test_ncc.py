@@ -292,12 +292,20 @@ def one_launch(monkeypatch):
 
 
 def _spy_pipeline(monkeypatch):
+    """Records ``(key, with_stats, with_template)`` for every launch of the one-launch kernel:
+    the compiled form's factory key and the launch's run-time flags."""
     launched = []
     real = matcher.fft_pipeline_kernel_v
 
     def spy(*key):
-        launched.append(key)
-        return real(*key)
+        kern = real(*key)
+
+        def launch(*args):
+            flags = int(args[-4][spectral.PIPELINE_FLAGS])  # geom
+            launched.append((key, bool(flags & spectral.FLAG_STATS), bool(flags & spectral.FLAG_TEMPLATE)))
+            return kern(*args)
+
+        return launch
 
     monkeypatch.setattr(matcher, "fft_pipeline_kernel_v", spy)
     return launched
@@ -331,9 +339,13 @@ def test_single_launch_path(rng, one_launch, arch, channels, dtype):
     assert (st.x[1], st.y[1]) == (9, 5)
     if arch != "cpu":
         return
-    # stats, surface, one-shot (template in the launch): (N0, N1, C, ..., with_stats, with_template, serial)
-    assert {k[-3:] for k in one_launch} == {(True, False, False), (False, False, False), (False, True, False)}
-    assert {k[:3] for k in one_launch} == {(48, 48, channels)}
+    # stats (the matcher's first launch, which also transforms its template), surface, one-shot
+    # (the template in the launch again): one compiled form (N0, N1, C, ..., serial), the launches
+    # told apart by their run-time flags
+    assert [(st, tp) for _, st, tp in one_launch][:2] == [(True, True), (False, False)]
+    assert {(st, tp) for _, st, tp in one_launch[2:]} == {(False, True)}
+    [key] = {k for k, _, _ in one_launch}
+    assert key[:3] == (48, 48, channels) and not key[-1]
 
 
 @pytest.mark.parametrize("path,shape,method", [pytest.param("one-launch", ONE_LAUNCH_HW, "fft", marks=ONE_LAUNCH_GRAY),
@@ -360,7 +372,7 @@ def test_set_template_equals_new_matcher(rng, request, arch, path, shape, method
         got = m.stats(frames)[0] if i == 1 else m.surface(frames)
         np.testing.assert_array_equal(got, fresh.surface(frames))
     if launched is not None and arch == "cpu":  # the updates' transforms ran in the frames' launches (with and without stats)
-        assert {k[-3:-1] for k in launched} >= {(True, True), (False, True)}
+        assert {(st, tp) for _, st, tp in launched} >= {(True, True), (False, True)}
     twin = ref.TemplateMatcher(tpls[0], shape)
     twin.set_template(tpls[1])
     np.testing.assert_allclose(twin.surface(img[0]), kernels.TemplateMatcher(tpls[1], shape).surface(img[0]),
@@ -400,7 +412,7 @@ def test_single_launch_participants(rng, monkeypatch, one_launch, arch):
         monkeypatch.setattr(matcher, "_PIPELINE_WORKERS", workers)
         for a, b in zip(_one_launch_results(*case), want):
             np.testing.assert_array_equal(a, b)
-    assert {k[2] for k in one_launch} == {1, 3}
+    assert {k[2] for k, _, _ in one_launch} == {1, 3}
 
 
 @pytest.mark.xdist_group("ncc-one-launch-serial")
@@ -425,7 +437,7 @@ def test_single_launch_one_thread(rng, tmp_path, one_launch, arch):
         "    launched = _spy_pipeline(mp)\n"
         "    z = np.load(sys.argv[2])\n"
         "    out = _one_launch_results(*[z[f'arr_{i}'] for i in range(4)])\n"
-        "assert launched and all(k[-1] for k in launched), launched  # the serial form\n"
+        "assert launched and all(k[-1] for k, _, _ in launched), launched  # the serial form\n"
         "np.savez(sys.argv[3], *out)\n"
     )
     subprocess.run([sys.executable, "-c", code, f"{Path(__file__).parent}|{Path(__file__).parents[1]}", str(tmp_path / "case.npz"),
@@ -436,7 +448,7 @@ def test_single_launch_one_thread(rng, tmp_path, one_launch, arch):
             np.testing.assert_allclose(got[f"arr_{i}"], b, rtol=0, atol=1e-6)
         else:
             np.testing.assert_array_equal(got[f"arr_{i}"], b)
-    assert one_launch and not any(k[-1] for k in one_launch)  # the thread-pool form
+    assert one_launch and not any(k[-1] for k, _, _ in one_launch)  # the thread-pool form
 
 
 def test_fft_geometry_split():
