@@ -302,10 +302,18 @@ def init(arch=None, **ti_kwargs):
         ti = _ti()
         memoize_frontend_positions()
         kwargs = {"default_fp": ti.f32, "default_ip": ti.i32, "log_level": ti.WARN}
+        env_cache = None
         if ti_kwargs.get("offline_cache", True) and "offline_cache_file_path" not in ti_kwargs:
             kwargs["offline_cache_file_path"] = kernel_cache_path()
+            # the path is under TI_OFFLINE_CACHE_FILE_PATH where that is set: hidden from ti.init,
+            # which would otherwise warn that its argument overrides the variable
+            env_cache = os.environ.pop("TI_OFFLINE_CACHE_FILE_PATH", None)
         kwargs.update(ti_kwargs)
-        ti.init(arch=_ti_arch(arch), **kwargs)
+        try:
+            ti.init(arch=_ti_arch(arch), **kwargs)
+        finally:
+            if env_cache is not None:
+                os.environ["TI_OFFLINE_CACHE_FILE_PATH"] = env_cache
         got = _arch_name(ti.lang.impl.current_cfg().arch)
         if (arch == "gpu" and got not in _GPU_ARCHS) or (arch != "gpu" and got != arch):
             _state["arch"] = got  # Taichi is now running on `got`; it cannot be re-initialised

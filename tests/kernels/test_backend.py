@@ -86,6 +86,19 @@ def test_kernel_cache_is_keyed_by_kernel_sources(tmp_path, taichi_arch):
     assert os.path.basename(in_use) == os.path.basename(_backend.kernel_cache_path())
 
 
+def test_cache_under_the_environment_variable_without_a_warning(tmp_path, taichi_arch):
+    """With TI_OFFLINE_CACHE_FILE_PATH set, the kernel cache is a directory under it and ti.init
+    does not warn that its argument overrides the variable (which is set again after it)."""
+    code = ("import os, taichi as ti; from vibrotrack import kernels; kernels.init(%r); "
+            "print(ti.lang.impl.current_cfg().offline_cache_file_path); "
+            "print(os.environ['TI_OFFLINE_CACHE_FILE_PATH'])" % taichi_arch)
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=300,
+                         env={**os.environ, "TI_OFFLINE_CACHE_FILE_PATH": str(tmp_path)})
+    in_use, env_after = run.stdout.split()[-2:]
+    assert os.path.dirname(os.path.normpath(in_use)) == str(tmp_path) and env_after == str(tmp_path)
+    assert "overridden" not in run.stdout + run.stderr
+
+
 def test_compile_options_apply_inside_the_block_only(taichi_arch):
     """compile_options sets Taichi compile-config fields for the launches inside the block and
     restores them after it, also when the block raises."""
