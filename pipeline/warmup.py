@@ -50,9 +50,7 @@ LOCATE_DEFAULTS = {"fps": 2000.0, "f0": 110.0}
 
 def _vibration_step(loc, dtype):
     """Run ``loc``'s feature on a few small frames of ``dtype`` (every kernel it launches)."""
-    rng = np.random.default_rng(0)
-    frames = rng.integers(0, 200, size=(4, 4, 8)).astype(dtype)
-    loc.feature(frames.shape[1:]).process(frames, maps=[0])
+    loc.compile_kernels(dtype)
 
 
 def _vibration_label(what, loc, dtype):

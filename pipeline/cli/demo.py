@@ -34,7 +34,8 @@ def run(args):
     s = res.summary
     size = args.size
     print(f"vibrotrack demo: {res.scene['n_frames']} frames {size}x{size} at 2000 fps (a 37 rps fan moving over "
-          f"blade wallpaper, distractors at 44 and 26 rps) rendered in {res.render_s:.1f} s")
+          f"blade wallpaper, distractors at 44 and 26 rps) rendered in {res.render_s:.1f} s, while the "
+          f"localiser's kernels were loaded or compiled ({res.prepare_s:.1f} s)")
     print(f"  localised on {s['arch']} ({s['feature_impl']}): "
           f"{s['frames_detected']} of {s['frames']} frames with a detection, median distance to the true centre "
           f"{res.median_error_px:.2f} px" if res.median_error_px is not None else "  no detection (unexpected)")

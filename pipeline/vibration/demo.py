@@ -40,6 +40,9 @@ class DemoResult:
     locate : LocateResult
     render_s : float
         Seconds spent rendering the scene.
+    prepare_s : float
+        Seconds spent, while the scene rendered, loading or compiling the localiser's kernels and
+        importing what the figures need (in this process; the scene renders in another).
     median_error_px : float or None
         Median distance of the detected centroid to the true centre (``None``: no detection).
     frames_on_distractor : int
@@ -50,6 +53,7 @@ class DemoResult:
     scene: dict
     locate: object
     render_s: float
+    prepare_s: float
     median_error_px: float | None
     frames_on_distractor: int
 
@@ -65,6 +69,16 @@ def _frames_on(tab, det, centers):
         inside = det & (tab["x0"] <= cx) & (tab["x1"] >= cx) & (tab["y0"] <= cy) & (tab["y1"] >= cy)
         n += int(inside.sum())
     return n
+
+
+def _prepare_locate():
+    """Load or compile the demo localiser's kernels for the scene's uint8 frames (as ``vibrotrack
+    warmup --only demo``) and import the figures' matplotlib, in Taichi's thread."""
+    from vibrotrack.pipeline.vibration.figures import _plt
+    from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
+
+    VibrationLocalizer(DEMO_FPS, **DEMO_LOCATE).compile_kernels(np.uint8)
+    _plt()
 
 
 def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, arch=None):
@@ -89,7 +103,8 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
     """
     from vibrotrack import kernels
     from vibrotrack.pipeline.io.outputs import OutputFolder, read_track, write_summary
-    from vibrotrack.pipeline.synth.hfr import fan_scene_defaults, render_fan_scene, write_scene
+    from vibrotrack.pipeline.synth.hfr import fan_scene_defaults
+    from vibrotrack.pipeline.synth.render_process import start_fan_scene
     from vibrotrack.pipeline.vibration.folder import LOCATE_OUTPUTS, locate_to_folder
 
     if size < 64:
@@ -99,12 +114,17 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
     out = os.fspath(out)
     kernels.init(arch)
     with OutputFolder(out, LOCATE_OUTPUTS + DEMO_SCENE_FILES) as folder:
-        t0 = time.perf_counter()
         fans = fan_scene_defaults((size, size))
         fans[0].path = {"kind": "sine", "amplitude": (0.12 * size, 0.0), "period_s": 1.0}
-        scene = write_scene(folder.path("scene.npy"), render_fan_scene, size=(size, size), fps=DEMO_FPS,
-                            duration=duration, fans=fans, background="wallpaper", background_level=60.0, seed=0)
-        render_s = time.perf_counter() - t0
+        # the scene renders in a child process while this one loads or compiles the kernels and
+        # imports matplotlib (render_process says why not a thread)
+        with start_fan_scene(folder.path("scene.npy"), fans, size=[size, size], fps=DEMO_FPS, duration=duration,
+                             background="wallpaper", background_level=60.0, seed=0) as rendering:
+            t0 = time.perf_counter()
+            _prepare_locate()
+            prepare_s = time.perf_counter() - t0
+            scene = rendering.result()
+        render_s = scene.pop("render_s")
         truth_tab = np.genfromtxt(scene["truth"], delimiter=",", names=True)
         truth = {"time_s": truth_tab["frame"] / DEMO_FPS, "cx": truth_tab["cx"], "cy": truth_tab["cy"]}
         located = locate_to_folder(scene["frames"], out, **DEMO_LOCATE, figures=True, video=video, truth=truth,
@@ -115,7 +135,7 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
         err = np.hypot(tab["cx"][det] - truth["cx"][det], tab["cy"][det] - truth["cy"][det])
         on_distractor = _frames_on(tab, det, [fans[1].center, fans[2].center])
         median = float(np.median(err)) if err.size else None
-        located.summary["demo"] = {"render_s": render_s, "median_error_px": median,
+        located.summary["demo"] = {"render_s": render_s, "prepare_s": prepare_s, "median_error_px": median,
                                    "frames_with_box_over_a_distractor": on_distractor}
         write_summary(folder.path("summary.json"), located.summary)
         folder.commit()
@@ -123,4 +143,4 @@ def demo_to_folder(out="vibrotrack-demo", size=192, duration=0.5, video=True, ar
         located.summary = json.load(fh)  # the paths as committed
     scene = {k: (folder.final(os.path.basename(v)) if k in ("frames", "truth", "params") else v)
              for k, v in scene.items()}
-    return DemoResult(out, scene, located, render_s, median, on_distractor)
+    return DemoResult(out, scene, located, render_s, prepare_s, median, on_distractor)

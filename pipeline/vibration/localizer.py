@@ -248,6 +248,12 @@ class VibrationLocalizer:
                                          self.theta1, self.theta2, settle=self.settle)
         return self._feature
 
+    def compile_kernels(self, dtype):
+        """Load or compile every kernel :meth:`run` launches on frames of ``dtype``, by running the
+        feature on a few 4 x 8 frames (the kernels take the frame size at run time)."""
+        frames = np.random.default_rng(0).integers(0, 200, size=(4, 4, 8)).astype(dtype)
+        self.feature(frames.shape[1:]).process(frames, maps=[0])
+
     # ----------------------------------------------------------------- run
     def run(self, source, chunk=256, maps=None, progress=None, on_chunk=None):
         """Stream ``source`` through the feature.
