@@ -126,9 +126,7 @@ class TemplateMatcher(MatcherBase):
                 f"item, more than the {current_arch()} backend runs reliably here (Mesa lavapipe stops "
                 f"shader loops after ~65k iterations); use method='fft' or 'auto'")
         if self.method == "fft":
-            # on the CPU one-launch path the template's transform runs in the first frame's launch
-            # (one compiled kernel for the geometry instead of two)
-            self._prepare_fft(defer=True)
+            self._prepare_fft()
 
     def _template_stats(self):
         """The template's zero-mean channels, their means and inverse norms, and ``.method``."""
@@ -161,7 +159,7 @@ class TemplateMatcher(MatcherBase):
         super().set_template(template)
         self._template_stats()
         if self.method == "fft":
-            self._prepare_fft(defer=True)
+            self._prepare_fft()
 
     # ---------------------------------------------------------------- buffers
     def _buf(self, name, dtype, shape):
@@ -215,9 +213,10 @@ class TemplateMatcher(MatcherBase):
         return (rows_fwd_kernel(g["N1"], L), cols_kernel(g["N0"], g["N1"], template_mode, L),
                 rows_inv_kernel(g["N1"], L), contextlib.nullcontext())
 
-    def _prepare_fft(self, defer=False):
-        """The FFT path's geometry, twiddles and buffers, and the template's spectrum; ``defer``:
-        on the CPU one-launch path, left to the next frame's launch (``self._pending``)."""
+    def _prepare_fft(self):
+        """The FFT path's geometry, twiddles and buffers, and the template's spectrum; on the CPU
+        one-launch path the spectrum is left to the next frame's launch (``self._pending``: one
+        compiled kernel for the geometry instead of two)."""
         g = fft_geometry(self._H, self._W, self._h, self._w)
         self._g = g
         C, h, w, N0, N1 = self._C, self._h, self._w, g["N0"], g["N1"]
@@ -239,7 +238,7 @@ class TemplateMatcher(MatcherBase):
         L = self._L
         G1 = (h + L - 1) // L
         self._pending = None
-        if self._vec and defer and self._H * self._W >= PIPELINE_MIN_PIXELS:
+        if self._vec and self._H * self._W >= PIPELINE_MIN_PIXELS:
             self._pending = (timg, 1.0 / (N0 * N1))
             return
         wk = worker_count(C * G1)

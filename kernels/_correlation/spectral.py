@@ -529,7 +529,7 @@ def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, serial=False):
     thread pool at all).
 
     The two flags (``geom[PIPELINE_FLAGS]``) are read at run time, not compiled in: a form of this
-    kernel takes ~10-18 s to compile, and ~4 s of Taichi's Python frontend in every process (the
+    kernel takes ~10-25 s to compile, and ~4 s of Taichi's Python frontend in every process (the
     frontend runs even when the offline cache holds the compiled kernel), so one form serves a
     tracker's surfaces, statistics and template updates instead of four. The branches are taken
     once per stage or per output column, on a flag that is the same for the whole launch."""
