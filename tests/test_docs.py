@@ -31,6 +31,10 @@ DOCS = ROOT / "docs"
 PAGES = [README, *sorted(DOCS.glob("*.md"))]
 MAX_README_LINES = 220
 
+#: README's fusion examples track a 320 x 240 RGB sequence, as the experiments' fusion experiment does
+#: (tests/pipeline/experiments): on one worker, the correlation forms of that geometry compile once.
+pytestmark = pytest.mark.xdist_group("av-drone-320x240")
+
 #: Strings that refer outside the repository (assembled so that this file does not contain them).
 OUTSIDE_REFERENCES = ("../" + "shared", "SPEC" + ".md", "seed" + " 00")
 

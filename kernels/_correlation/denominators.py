@@ -85,17 +85,22 @@ def inv_std_kernel(img: ti.types.ndarray(ndim=4), inv: arr3f, c1: arr2d, c2: arr
 
 
 @functools.lru_cache(maxsize=None)
-def inv_std_kernel_x(s, integer, elem):
-    """CPU denominators with lanes over 8 consecutive columns, for templates with ``w % 8 == s``.
+def inv_std_kernel_x(integer, elem):
+    """CPU denominators with lanes over 8 consecutive columns.
 
     Per output row: the column sums of I and I^2 slide down one row (vector over x), an exclusive
     prefix sum along the row turns them into ``P`` (``P[x]`` = sum of the column sums left of x),
     and a window sum is ``P[x + w] - P[x]``: the second term is the aligned block, the first a
-    static funnel shift by ``s`` lanes of two blocks. Eight output rows are then transposed into the
-    row-group layout ``inv[p, rg, x]`` the FFT kernels read. The image is one plane after the other
-    in 8-column vectors (``_planes``: colour de-interleaved, rows padded to a multiple of 8), so a
-    block of a row is one load. Sums in float64; sums of integer input are exact, as in the scalar
-    form (float input may differ from it in the last bits: the sums are grouped differently).
+    funnel shift by ``s = w % 8`` lanes of two blocks. The shift is a compile-time constant of the
+    shuffle, so the loop over a row's output blocks is compiled once for each of the 8 shifts and
+    the row takes the one for its template's width (a branch per row, on a value that is the same
+    for the whole launch): one compiled form serves every template width instead of eight (each
+    ~2 s to compile, and the one-launch kernel that contains this one ~10-25 s). Eight output rows
+    are then transposed into the row-group layout ``inv[p, rg, x]`` the FFT kernels read. The image
+    is one plane after the other in 8-column vectors (``_planes``: colour de-interleaved, rows
+    padded to a multiple of 8), so a block of a row is one load. Sums in float64; sums of integer
+    input are exact, as in the scalar form (float input may differ from it in the last bits: the
+    sums are grouped differently).
     ``integer`` (uint8 input with ``h * w * 255^2 < 2^32``): the column and prefix sums are uint32,
     eight to a register, in wrapping arithmetic. The prefix sums overflow, but every window sum
     (a difference of two of them) is exact modulo 2^32 and smaller than 2^32, so it is the exact
@@ -122,7 +127,7 @@ def inv_std_kernel_x(s, integer, elem):
         return a
 
     @ti.func
-    def funnel(a, b):
+    def funnel(a, b, s: ti.template()):
         """Lanes s .. s+7 of the 16 lanes (a, b)."""
         return ti.Vector([a[l + s] for l in ti.static(range(LANES - s))] + [b[l] for l in ti.static(range(s))], ST)
 
@@ -143,13 +148,14 @@ def inv_std_kernel_x(s, integer, elem):
         wb = (W + LANES - 1) // LANES  # column blocks
         ob_n = (ow + LANES - 1) // LANES  # output blocks
         q0 = w // LANES
+        s = w % LANES
         n_rg = (oh + LANES - 1) // LANES
         p = it // nch
         ch = it % nch
         rg0 = ch * n_rg // nch
         rg1 = (ch + 1) * n_rg // nch
         for rg in range(rg0, rg1):
-            for i in ti.static(range(LANES)):
+            for i in range(LANES):  # the group's rows (not unrolled: with the 8 shifts below, 64 copies)
                 y = rg * LANES + i
                 if y < oh:
                     for xb in range(wb):
@@ -182,17 +188,19 @@ def inv_std_kernel_x(s, integer, elem):
                     p2[wkr, wb] = ti.Vector.zero(ST, LANES) + carry2
                     p1[wkr, wb + 1] = ti.Vector.zero(ST, LANES) + carry1
                     p2[wkr, wb + 1] = ti.Vector.zero(ST, LANES) + carry2
-                    for ob in range(ob_n):
-                        q = ob + q0
-                        w1 = funnel(p1[wkr, q], p1[wkr, q + 1]) - p1[wkr, ob]
-                        w2 = funnel(p2[wkr, q], p2[wkr, q + 1]) - p2[wkr, ob]
-                        a1 = ti.Vector([ti.cast(w1[l], ti.f64) for l in ti.static(range(LANES))])
-                        a2 = ti.Vector([ti.cast(w2[l], ti.f64) for l in ti.static(range(LANES))])
-                        nvar = n * a2 - a1 * a1  # n times the variance sum
-                        ok = (nvar > rtol * n * a2) & (nvar > 0.0)
-                        var = nvar * rn
-                        vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(LANES))])
-                        rbuf[wkr, i * ob_n + ob] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
+                    for sv in ti.static(range(LANES)):
+                        if s == sv:
+                            for ob in range(ob_n):
+                                q = ob + q0
+                                w1 = funnel(p1[wkr, q], p1[wkr, q + 1], sv) - p1[wkr, ob]
+                                w2 = funnel(p2[wkr, q], p2[wkr, q + 1], sv) - p2[wkr, ob]
+                                a1 = ti.Vector([ti.cast(w1[l], ti.f64) for l in ti.static(range(LANES))])
+                                a2 = ti.Vector([ti.cast(w2[l], ti.f64) for l in ti.static(range(LANES))])
+                                nvar = n * a2 - a1 * a1  # n times the variance sum
+                                ok = (nvar > rtol * n * a2) & (nvar > 0.0)
+                                var = nvar * rn
+                                vf = ti.Vector([ti.cast(var[l], ti.f32) for l in ti.static(range(LANES))])
+                                rbuf[wkr, i * ob_n + ob] = ti.select(ok, 1.0 / ti.sqrt(ti.max(vf, _TINY)), 0.0)
             # transpose the group's 8 rows (lanes over x) into lanes over rows
             for ob in range(ob_n):
                 rows = [rbuf[wkr, i * ob_n + ob] for i in ti.static(range(LANES))]

@@ -360,7 +360,7 @@ class TemplateMatcher(MatcherBase):
                                    mk(LANES, st, shape=(wk, wb + 2)), mk(LANES, st, shape=(wk, wb + 2)),
                                    mk(LANES, ti.f32, shape=(wk, LANES * -(-ow // LANES))))
             c1, c2, p1, p2, rbuf = self._bufs[key]
-            variant = (w % LANES, integer, frames.dtype.str)
+            variant = (integer, frames.dtype.str)
             if not launch:  # the arguments of the single-launch pipeline
                 return inv, (c1, c2, p1, p2, rbuf), nch, variant
             with _fft.vector_codegen():

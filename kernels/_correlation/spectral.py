@@ -503,7 +503,7 @@ def _wait(ctr: ti.template(), s: ti.template(), n):
 
 
 @functools.lru_cache(maxsize=None)
-def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, serial=False):
+def fft_pipeline_kernel_v(N0, N1, C, integer, elem, serial=False):
     """The CPU FFT path (denominators, rows forward, columns, rows inverse) as one launch with one
     parallel loop. Each parallel loop costs ~75-250 us (Taichi's thread pool wakes its
     threads and the caller waits on a condition variable; on a VM a sleeping vCPU can be slow
@@ -534,7 +534,7 @@ def fft_pipeline_kernel_v(N0, N1, C, s, integer, elem, serial=False):
     tracker's surfaces, statistics and template updates instead of four. The branches are taken
     once per stage or per output column, on a flag that is the same for the whole launch."""
     L = LANES
-    den = inv_std_kernel_x(s, integer, elem).item
+    den = inv_std_kernel_x(integer, elem).item
     rows_fwd = rows_fwd_kernel_v(N0, N1, L, elem).item
     cols = cols_kernel_v(N0, N1, False, L).item
     rows_inv = rows_inv_kernel_v(N0, N1, L, C).item

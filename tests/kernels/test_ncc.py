@@ -51,6 +51,26 @@ def test_gray_parity_with_cv2(rng, dtype, method):
         assert got[y, x] > 1 - 1e-5 or tpl.std() == 0
 
 
+def test_denominators_one_form_for_every_template_width(rng, monkeypatch, arch):
+    # the CPU window sums shift by w % 8 lanes: the shift is chosen at run time, so templates of
+    # eight widths (every shift) take one compiled form and match OpenCV
+    variants = []
+    real = matcher.inv_std_kernel_x
+
+    def spy(*key):
+        variants.append(key)
+        return real(*key)
+
+    monkeypatch.setattr(matcher, "inv_std_kernel_x", spy)
+    img = _image(rng, np.uint8, (H, W))
+    for tw in range(9, 17):
+        tpl = img[4:13, 3:3 + tw].copy()
+        got = kernels.match_template(img, tpl, method="fft")
+        np.testing.assert_array_less(np.abs(got.astype(np.float64) - ref.match_template(img, tpl)), PARITY)
+    if arch == "cpu":
+        assert len(variants) == 8 and len(set(variants)) == 1, variants
+
+
 @pytest.mark.parametrize("dtype", [np.uint16, np.float32])
 def test_two_pixel_windows_exact(rng, dtype):
     """A 1x2 template scores exactly +-1 wherever the two pixels differ. OpenCV's float32 numerator
@@ -273,11 +293,14 @@ def test_matcher_stats_equal_surface_stats(rng, channels):
 #: matcher.PIPELINE_MIN_PIXELS (256x256) and up; the tests below lower that threshold to these
 #: frames (the kernel takes the frame and template sizes at run time, its transform sizes N0 x N1 =
 #: 48 x 48 at compile time), so its variants compile in seconds, and share one geometry: the gray
-#: template's width leaves 1 column past a multiple of 8, the colour one's none (the two forms of
-#: the denominators' window sums). test_720p_fft_parity runs the kernel at the default threshold.
+#: template's width leaves 1 column past a multiple of 8, the colour one's none (two of the eight
+#: shifts of the denominators' window sums, compiled into every form and chosen at run time).
+#: test_720p_fft_parity runs the kernel at the default threshold.
 ONE_LAUNCH_HW = (40, 52)
 GRAY_TPL, RGB_TPL = (11, 17), (10, 16)
-#: pytest-xdist groups of the tests that compile the gray and the colour forms of the kernel
+#: pytest-xdist groups of the tests that compile the kernel's forms for these frames: gray and colour
+#: uint8 (and the serial gray form, in a subprocess), and colour float32. Taichi writes what a process
+#: compiled to its cache only when the process exits, so two workers that need one form both compile it.
 ONE_LAUNCH_GRAY = pytest.mark.xdist_group("ncc-one-launch-gray")
 ONE_LAUNCH_RGB = pytest.mark.xdist_group("ncc-one-launch-rgb")
 
@@ -356,10 +379,12 @@ def test_set_template_equals_new_matcher(rng, request, arch, path, shape, method
     # through flat (all-zero surface) templates and back, on the one-launch path (the template's
     # transform then runs in the next launch), the separate FFT kernels and the direct path
     launched = request.getfixturevalue("one_launch") if path == "one-launch" else None
-    img = _image(rng, np.uint8, (2,) + shape)
+    # colour frames on the one-launch path in float32: that group's form (see ONE_LAUNCH_RGB)
+    dtype = np.float32 if path == "one-launch" and len(shape) == 3 else np.uint8
+    img = _image(rng, dtype, (2,) + shape)
     h, w = (GRAY_TPL if len(shape) == 2 else RGB_TPL) if path == "one-launch" else (9, 7)
     tpls = [np.ascontiguousarray(img[0, 5:5 + h, 9:9 + w]), np.ascontiguousarray(img[1, 20:20 + h, 3:3 + w]),
-            np.full(img[0, :h, :w].shape, 7, np.uint8), np.ascontiguousarray(img[1, 2:2 + h, 30:30 + w])]
+            np.full(img[0, :h, :w].shape, 7, dtype), np.ascontiguousarray(img[1, 2:2 + h, 30:30 + w])]
     m = kernels.TemplateMatcher(tpls[0], shape, method=method)
     for i, tpl in enumerate(tpls):
         if i:
@@ -390,13 +415,16 @@ def _one_launch_case(rng):
     return gray, gray[1, 4:4 + gh, 10:10 + gw].copy(), rgb, rgb[3:3 + ch, 5:5 + cw].copy()
 
 
-def _one_launch_results(gray, tg, rgb, tc):
+def _one_launch_results(gray, tg, rgb=None, tc=None):
     """Surfaces and statistics from two forms of the one-launch kernel: a gray batch with the
-    statistics and a template update transformed in the same launch, and a colour frame."""
+    statistics and a template update transformed in the same launch, and (given) a colour frame."""
     m = kernels.TemplateMatcher(np.ascontiguousarray(tg[::-1]), gray.shape[1:], method="fft")
     m.set_template(tg)
     s, st = m.stats(gray, (2, 3, 9, 8))
-    return [s, st.x, st.y, st.max, kernels.TemplateMatcher(tc, rgb.shape, method="fft").surface(rgb)]
+    out = [s, st.x, st.y, st.max]
+    if rgb is not None:
+        out.append(kernels.TemplateMatcher(tc, rgb.shape, method="fft").surface(rgb))
+    return out
 
 
 @ONE_LAUNCH_GRAY
@@ -415,14 +443,16 @@ def test_single_launch_participants(rng, monkeypatch, one_launch, arch):
     assert {k[2] for k, _, _ in one_launch} == {1, 3}
 
 
-@pytest.mark.xdist_group("ncc-one-launch-serial")
+@ONE_LAUNCH_GRAY
 def test_single_launch_one_thread(rng, tmp_path, one_launch, arch):
     # with cpu_max_num_threads=1 the one-launch kernel runs serially in the calling thread (another
     # compiled form, so another process): the same results as with the thread pool, to float32
-    # rounding (LLVM compiles the serial loop's arithmetic a little differently: ~1 ulp)
+    # rounding (LLVM compiles the serial loop's arithmetic a little differently: ~1 ulp). The gray
+    # batch with statistics and a template update covers the serial loop; the channel count is
+    # another compile-time size of the same code, which test_single_launch_participants runs.
     if arch != "cpu":
         pytest.skip("the CPU one-launch kernel")
-    case = _one_launch_case(rng)
+    case = _one_launch_case(rng)[:2]
     np.savez(tmp_path / "case.npz", *case)
     code = (
         "import sys, numpy as np\n"
@@ -436,7 +466,7 @@ def test_single_launch_one_thread(rng, tmp_path, one_launch, arch):
         "with pytest.MonkeyPatch.context() as mp:\n"
         "    launched = _spy_pipeline(mp)\n"
         "    z = np.load(sys.argv[2])\n"
-        "    out = _one_launch_results(*[z[f'arr_{i}'] for i in range(4)])\n"
+        "    out = _one_launch_results(*[z[f'arr_{i}'] for i in range(2)])\n"
         "assert launched and all(k[-1] for k, _, _ in launched), launched  # the serial form\n"
         "np.savez(sys.argv[3], *out)\n"
     )

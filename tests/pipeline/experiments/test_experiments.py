@@ -19,7 +19,10 @@ from vibrotrack.pipeline.experiments.vibration import region_stats
 
 from conftest import ARCH
 
-pytestmark = pytest.mark.skipif(ARCH != "cpu", reason="the experiments run once, in the cpu pass of the suite")
+pytestmark = [pytest.mark.skipif(ARCH != "cpu", reason="the experiments run once, in the cpu pass of the suite"),
+              # the fusion experiment tracks a 320 x 240 RGB sequence as README's examples do (tests/test_docs.py):
+              # on one worker, the correlation forms of that geometry compile once (see tests/conftest.py)
+              pytest.mark.xdist_group("av-drone-320x240")]
 
 
 def _micro():
