@@ -2,7 +2,7 @@
 
 Opt-in (:data:`RUNS_BY_DEFAULT` is False): ``vibrotrack bench batch`` runs it, a run of every suite
 does not, because it starts Dask clusters of its own and needs the ``dask`` extra. Measured in one
-worker process, on synthetic uint8 recordings (a square patch blinking at 100 Hz, 1000 fps):
+worker process, on synthetic uint8 recordings (a square patch blinking at 110 Hz, 2000 fps):
 
 * ``locate`` / ``sequential``: ``locate_recording`` for each recording in this process (what a loop
   over ``vibrotrack locate`` costs without process start-up);
@@ -33,7 +33,9 @@ SUITE = "batch"
 #: run only when named (``vibrotrack bench batch``)
 RUNS_BY_DEFAULT = False
 
-FPS, F0, HW = 1000.0, 100.0, 20.0
+#: the vibration suite's frame rate, band and windows (bench/vibration.py: n0 = 18, nf = 72 frames), so
+#: that both run one compiled form of the feature
+FPS, F0, HW, T0, DTF = 2000.0, 110.0, 10.0, 0.009, 0.036
 
 
 def make_recordings(folder, n, T, size, seed=0):
@@ -74,7 +76,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
 
     arch = kernels.current_arch()
     n_rec, n_frames = (2, 120) if quick else (8, 600)
-    opts = {"fps": FPS, "f0": F0, "half_width": HW, "theta1": 10.0}
+    opts = {"fps": FPS, "f0": F0, "half_width": HW, "t0": T0, "dtf": DTF, "theta1": 10.0}
     results = []
     for side in [int(s) for s in (sizes or [32 if quick else 64])]:
         label = f"{side}x{side}"
@@ -122,5 +124,5 @@ def run_suite(quick=False, sizes=None, repeats=5):
 def _feature_args():
     from vibrotrack.pipeline.vibration.localizer import VibrationLocalizer
 
-    loc = VibrationLocalizer(FPS, F0, HW, theta1=10.0)
+    loc = VibrationLocalizer(FPS, F0, HW, t0=T0, dtf=DTF, theta1=10.0)
     return loc.sos, loc.n0, loc.nf, loc.theta1, loc.theta2

@@ -21,7 +21,8 @@ Records (``kernel``):
 * ``FusionTracker-scale-0.5``, ``-0.25`` — the option ``scale=``: every modality matched on frames
   resized by that factor (positions in steps of 2 or 4 px), batches as above;
 * ``FusionTracker-acoustic-scale-0.25`` — visible at full size, the acoustic map (36 x 48 upsampled)
-  matched on a quarter-size grid (``modality_options={"acoustic": {"scale": 0.25}}``);
+  matched on a quarter-size grid (``modality_options={"acoustic": {"scale": 0.25}}``); ``--quick``
+  measures both kinds at 0.5 only;
 * ``FusionTracker-search-radius`` — the option ``search_radius=32``: the peak is looked for near the
   previous estimate only (the surface is still computed on the whole frame, because its standard
   deviation drives the weights, so this is not expected to be faster; measured to show it);
@@ -85,9 +86,11 @@ def _scene(H, W, T, rng):
     return vis, ac, (path[0][0], path[0][1], bw, bh)
 
 
-def _measurements(FusionTracker, matcher, vis, ac_full, aligned, box, T, params):
+def _measurements(FusionTracker, matcher, vis, ac_full, aligned, box, T, params, quick=False):
     """``[(kernel, params, callable), ...]``: the suite's measurements of the tracker on ``matcher``
-    (each callable tracks frames 1..T once; the trackers are made here, started on frame 0)."""
+    (each callable tracks frames 1..T once; the trackers are made here, started on frame 0).
+    ``quick``: one scale, 0.5, for every modality and for the acoustic one alone (the code of every
+    record, on one resized geometry fewer to compile than 0.25 adds)."""
     def fresh(**opts):
         opts = {"fusion": "paper", **opts}
         fz = FusionTracker({"visible": vis[0], "acoustic": ac_full[0]}, box, matcher=matcher, **opts)
@@ -111,10 +114,11 @@ def _measurements(FusionTracker, matcher, vis, ac_full, aligned, box, T, params)
     out = [("FusionTracker", params, batched(fresh())),
            ("FusionTracker-per-frame", params, stepped(fresh())),
            ("FusionTracker-adaptive", params, stepped(fresh(fusion="adaptive", fps=FPS_VIDEO)))]
-    for scale in (0.5, 0.25):
+    for scale in (0.5,) if quick else (0.5, 0.25):
         out.append((f"FusionTracker-scale-{scale:g}", {**params, "scale": scale}, batched(fresh(scale=scale))))
-    out.append(("FusionTracker-acoustic-scale-0.25", {**params, "acoustic_scale": 0.25},
-                batched(fresh(modality_options={"acoustic": {"scale": 0.25}}))))
+    ac_scale = 0.5 if quick else 0.25
+    out.append((f"FusionTracker-acoustic-scale-{ac_scale:g}", {**params, "acoustic_scale": ac_scale},
+                batched(fresh(modality_options={"acoustic": {"scale": ac_scale}}))))
     out.append(("FusionTracker-search-radius", {**params, "search_radius": 32}, stepped(fresh(search_radius=32))))
     tv = matcher(np.ascontiguousarray(vis[0, box[1]:box[1] + box[3], box[0]:box[0] + box[2]]), vis[0].shape)
     ta = matcher(np.ascontiguousarray(ac_full[0, box[1]:box[1] + box[3], box[0]:box[0] + box[2]]), ac_full[0].shape)
@@ -165,7 +169,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
         # every measurement of ours and of the OpenCV twin's tracker, timed in alternating rounds
         measures = {}
         for impl, matcher in impls.items():
-            for kernel, prm, fn in _measurements(FusionTracker, matcher, vis, ac_full, aligned, box, T, params):
+            for kernel, prm, fn in _measurements(FusionTracker, matcher, vis, ac_full, aligned, box, T, params, quick):
                 measures.setdefault(kernel, (prm, {}))[1][impl] = fn
         for kernel, (prm, fns) in measures.items():
             timing = time_interleaved(fns, repeats=repeats, warmup=1, min_time=min_time)
