@@ -264,6 +264,26 @@ def trajectory(table, first_frame, path, truth=None, title=None):
     return path
 
 
+def _upscaled_bgr(img, scale, out=None):
+    """``img`` (H, W) gray or (H, W, 3) RGB uint8 as BGR with each pixel repeated into a ``scale`` x
+    ``scale`` block: ``out`` (H scale, W scale, 3) uint8, written in place when given.
+
+    OpenCV's nearest-neighbour resize maps output pixel ``x`` to input pixel ``floor(x / scale)``,
+    which at an integer factor is exact pixel repetition (the same array as ``np.repeat`` along both
+    axes), and runs outside the interpreter lock: about 8 times faster than a broadcast copy into a
+    block view at 192x192 and scale 2.
+    """
+    import cv2
+
+    H, W = img.shape[:2]
+    big = cv2.resize(img, (W * scale, H * scale), interpolation=cv2.INTER_NEAREST) if scale != 1 else img
+    code = cv2.COLOR_GRAY2BGR if img.ndim == 2 else cv2.COLOR_RGB2BGR
+    if out is None:
+        return cv2.cvtColor(big, code)
+    cv2.cvtColor(big, code, dst=out)
+    return out
+
+
 class OverlayVideo:
     """Video of the input with the detections drawn on it (box in green, centroid cross in red).
 
@@ -331,11 +351,8 @@ class OverlayVideo:
         s = self.scale
         H, W = f8.shape[1:3]
         bgr = np.empty((H * s, W * s, 3), dtype=np.uint8)
-        # pixel repetition: each input pixel fills an s x s block (of all three channels, for gray)
-        blocks = bgr.reshape(H, s, W, s, 3)
         for i in range(f8.shape[0]):
-            img = f8[i]
-            blocks[...] = img[:, None, :, None, None] if img.ndim == 2 else img[:, None, :, None, ::-1]
+            _upscaled_bgr(f8[i], s, bgr)
             if table["valid"][i] and table["count"][i] > 0:
                 x0, y0, x1, y1 = (int(table[k][i]) for k in ("x0", "y0", "x1", "y1"))
                 cv2.rectangle(bgr, (x0 * s, y0 * s), ((x1 + 1) * s - 1, (y1 + 1) * s - 1), (0, 255, 0), 1)

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from vibrotrack.pipeline.vibration.figures import frame_label, panel_grid, panel_layout, trajectory, trajectory_figsize
+from vibrotrack.pipeline.vibration.figures import (_upscaled_bgr, frame_label, panel_grid, panel_layout, trajectory,
+                                                  trajectory_figsize)
 
 
 def _maps(H, W, n=5, seed=0):
@@ -71,3 +72,18 @@ def test_frame_labels_tell_neighbouring_frames_apart(fps):
 def test_frame_labels_have_the_digits_of_the_frame_interval():
     assert frame_label(75, 15000.0) == "t = 0.00500 s" and frame_label(5, 2000.0) == "t = 0.0025 s"
     assert frame_label(7, None) == "frame 7"
+
+
+@pytest.mark.parametrize("scale", [1, 2, 3, 4])
+@pytest.mark.parametrize("channels", [1, 3])
+def test_overlay_frames_repeat_each_pixel_into_a_block(scale, channels):
+    # the overlay video's frames: pixel repetition by an integer factor, RGB turned into OpenCV's BGR
+    rng = np.random.default_rng(scale)
+    shape = (37, 53) if channels == 1 else (37, 53, 3)
+    img = rng.integers(0, 256, shape, dtype=np.uint8)
+    rgb = np.repeat(img[..., None], 3, axis=2) if channels == 1 else img
+    want = np.repeat(np.repeat(rgb[..., ::-1], scale, axis=0), scale, axis=1)
+    np.testing.assert_array_equal(_upscaled_bgr(img, scale), want)
+    out = np.zeros_like(want)
+    assert _upscaled_bgr(img, scale, out) is out
+    np.testing.assert_array_equal(out, want)
