@@ -3,7 +3,9 @@
 * Every ```python block of README.md runs, in a folder holding the small synthetic inputs it reads
   (``seq/`` as ``vibrotrack synth av-drone --quick --out seq`` lays it out, and ``fan.npy``), unless
   the line before its fence is ``<!-- docs-test: skip (reason) -->``. A ```python block of a docs/ page runs when the
-  line before its fence is ``<!-- docs-test: run -->``.
+  line before its fence is ``<!-- docs-test: run -->``. The examples run in the cpu pass of the suite only: they
+  call the library's API, the same on every arch, and the kernels and pipeline under them are checked on each
+  arch by tests/kernels and tests/pipeline (on lavapipe README's tracking examples took ~26 s of a cold run).
 * Every ``vibrotrack ...`` line of a ```bash block, and every ``$ vibrotrack ...`` line of a
   ```console block (README.md and docs/), parses with the command line's own parser, so a renamed
   command or option cannot stay in the docs.
@@ -24,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import ARCH
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -134,6 +138,7 @@ def sequence_dir(tmp_path_factory):
     return root
 
 
+@pytest.mark.skipif(ARCH != "cpu", reason="the examples run once, in the cpu pass of the suite")
 @pytest.mark.parametrize("page, line, body", _runnable())
 def test_python_example_runs(page, line, body, sequence_dir, monkeypatch):
     monkeypatch.chdir(sequence_dir)
