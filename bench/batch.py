@@ -59,8 +59,8 @@ def run_suite(quick=False, sizes=None, repeats=5):
     Parameters
     ----------
     quick : bool
-        2 recordings of 120 frames at 32 x 32 (a smoke test; figures not meaningful); else 8 of 600
-        at 64 x 64.
+        2 recordings of 240 frames at 32 x 32 (a smoke test; figures not meaningful; the windows and
+        the filter's settling take the first 197), else 8 of 600 at 64 x 64.
     sizes : list, optional
         Frame sizes ``N`` (N x N).
     repeats : int
@@ -75,7 +75,7 @@ def run_suite(quick=False, sizes=None, repeats=5):
     from vibrotrack.pipeline.scaleout import batch, tiling, workers
 
     arch = kernels.current_arch()
-    n_rec, n_frames = (2, 120) if quick else (8, 600)
+    n_rec, n_frames = (2, 240) if quick else (8, 600)
     opts = {"fps": FPS, "f0": F0, "half_width": HW, "t0": T0, "dtf": DTF, "theta1": 10.0}
     results = []
     for side in [int(s) for s in (sizes or [32 if quick else 64])]:

@@ -266,7 +266,7 @@ def trajectory(table, first_frame, path, truth=None, title=None):
 
 def _upscaled_bgr(img, scale, out=None):
     """``img`` (H, W) gray or (H, W, 3) RGB uint8 as BGR with each pixel repeated into a ``scale`` x
-    ``scale`` block: ``out`` (H scale, W scale, 3) uint8, written in place when given.
+    ``scale`` block: ``out`` (H * scale, W * scale, 3) uint8, written in place when given.
 
     OpenCV's nearest-neighbour resize maps output pixel ``x`` to input pixel ``floor(x / scale)``,
     which at an integer factor is exact pixel repetition (the same array as ``np.repeat`` along both

@@ -3,7 +3,7 @@
 Image sizes are chosen so that few FFT sizes are compiled (the direct path takes the template size
 at run time: one kernel per dtype). The CPU one-launch kernel's forms take the longest to compile:
 the tests of each form set run in one pytest-xdist group (tests/conftest.py), and the groups share
-no forms but one.
+no forms.
 """
 
 import subprocess
