@@ -9,10 +9,13 @@ it) the run fails instead, so CI cannot pass without running the suite on that a
 
 README's command runs each half on pytest-xdist workers (``-n auto --dist loadgroup``), one Taichi
 process each. A cold run is mostly compiling kernels, one compiled form at a time per process, so
-workers on separate cores divide it. A worker compiles the forms its tests need, so tests that share
-forms (or a module-scoped fixture) belong on one worker: every test is in the ``xdist_group`` of its
-module unless it names another (a module with long-compiling tests splits into groups that share
-few forms, as tests/kernels/test_ncc.py does). Two workers may contend for Taichi's cache lock as
+workers on separate cores divide it. A worker compiles the forms its tests need, and Taichi writes
+what a process compiled to its cache only when the process exits, so a form that tests on two
+workers need is compiled twice: tests that share forms (or a module-scoped fixture) belong on one
+worker. Every test is in the ``xdist_group`` of its module unless it names another (a module with
+long-compiling tests splits into groups that share no forms, as tests/kernels/test_ncc.py does;
+modules that compile the same forms name one group, as tests/test_docs.py and the experiments'
+tests do). Two workers may contend for Taichi's cache lock as
 they exit (``Lock ...ticache.lock failed``): the tests are not affected, but the binaries that
 worker compiled may then not reach the cache, and a later run compiles them again.
 """
