@@ -30,6 +30,16 @@ from .window import move_mean, move_range
 __all__ = ["VibrationFeature"]
 
 
+_ITEMSIZE = {ti.u8: 1, ti.u16: 2, ti.f32: 4}
+
+
+def _state_words(L, dtype, rows):
+    """A flat uint64 state buffer for ``rows`` rows of ``L`` lanes of ``dtype`` per pixel group:
+    each row is ``L * itemsize / 8`` words, lane ``i`` in bits ``[b i, b (i + 1))`` of word
+    ``i // (64 / b)`` (``b`` the lane's bits), the layout of NumPy's little-endian ``view(uint64)``."""
+    return L * np.dtype(dtype).itemsize // 8 * rows
+
+
 def _int_k(dtype, nf):
     """Whether the kernel keeps K's window as integers (see ``INT_K`` in :func:`_feature_kernel`)."""
     dtype = np.dtype(dtype)
@@ -43,15 +53,22 @@ def _int_k(dtype, nf):
 #: uint8: 7.5 s at 8 lanes, 24 s at 16, of which 13 s come from the buffers' rows).
 #:
 #: * 256 (AVX2): 8 float32 lanes, one ymm register, ran faster than 16 (2241 vs 2152 frames/s at
-#:   512x512) and compiles in a third of the time. Taichi's control-flow-graph optimisation
-#:   (store-to-load forwarding and dead-store elimination over every local variable) is off: on
-#:   this kernel's many thread-local buffers it took 13 of the 24 s that compiling n0=16, nf=48 for
-#:   uint8 took, and LLVM's own passes leave the kernel as fast without it (an interleaved A/B at
-#:   512x512: 0.97-1.0x the frames/s, bit-identical results).
+#:   512x512) and compiles in a third of the time.
 #: * 512 (AVX-512): 16 lanes ran 1.36x faster than 8 at 512x512 uint8 on a 2-core Xeon (family 6
-#:   model 85; 772 vs 567 frames/s, each the median of 7 calls of 256 frames). With Taichi's
-#:   advanced optimisation off as well (its whole-kernel CSE and constant folding, which LLVM
-#:   repeats), they compile in 10.7 s instead of 24 s and run at 710 frames/s (1.25x 8 lanes).
+#:   model 85; 772 vs 567 frames/s, each the median of 7 calls of 256 frames).
+#:
+#: Both with two of Taichi's passes off, which LLVM's own passes make up for:
+#:
+#: * its control-flow-graph optimisation (store-to-load forwarding and dead-store elimination over
+#:   every local variable): on this kernel's many thread-local buffers it took 13 of the 24 s that
+#:   compiling n0=16, nf=48 for uint8 took; without it the kernel ran as fast (0.97-1.0x the
+#:   frames/s at 512x512 in an interleaved A/B) with bit-identical results;
+#: * its advanced optimisation (whole-kernel CSE and constant folding): on the Xeon the 16-lane
+#:   kernel compiled in 10.7 s instead of 24 s. On a 2-core AMD EPYC (Zen 3, AVX2) the 8-lane
+#:   kernel compiles in ~2.3 s instead of ~3.4 s and, with the frame loop software-pipelined
+#:   (see ``feature``), runs as fast (512x512 uint8, 256-frame chunks: 2574 vs 2558 frames/s, medians
+#:   of 25 alternating calls; 256x256 in 1024-frame chunks: 13,133 vs 13,173); before the
+#:   pipelining it cost ~7 %.
 #:
 #: The correlation kernels keep both passes: without the CFG pass they compile no faster and run up
 #: to 2.2x slower.
@@ -59,7 +76,7 @@ def _int_k(dtype, nf):
 #: Both compile without fast math (:data:`~.core.EXACT_MATH`), like the per-stage kernels, so that
 #: their numbers are the per-stage kernels' on every host and any chunking.
 _LAYOUTS = {
-    256: (8, {"cfg_optimization": False, **core.EXACT_MATH}),
+    256: (8, {"cfg_optimization": False, "advanced_optimization": False, **core.EXACT_MATH}),
     512: (16, {"cfg_optimization": False, "advanced_optimization": False, **core.EXACT_MATH}),
 }
 
@@ -114,6 +131,18 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
         return ti.select(b > a, a, b)
 
     @ti.func
+    def iir(z: ti.template(), cf: ti.template(), x):
+        """``x`` through the cascade, advancing its delays ``z`` (transposed direct form II, in the
+        order of scipy.signal.sosfilt and :func:`sosfilt_frames`)."""
+        g = ti.cast(x, ti.f32)
+        for s_ in ti.static(range(NS)):
+            out = cf[s_, 0] * g + getr(z, 2 * s_)
+            setr(z, 2 * s_, cf[s_, 1] * g - cf[s_, 3] * out + getr(z, 2 * s_ + 1))
+            setr(z, 2 * s_ + 1, cf[s_, 2] * g - cf[s_, 4] * out)
+            g = out
+        return g
+
+    @ti.func
     def getr(m: ti.template(), r):
         return ti.Vector([m[r, l] for l in ti.static(range(L))])
 
@@ -122,9 +151,46 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
         for l in ti.static(range(L)):
             m[r, l] = v[l]
 
+    # The state between chunks is read as rows of L-lane vectors and written back through a second
+    # view of the same memory as flat uint64 words, each row packed into whole words (see
+    # :func:`_state_words`). Taichi 1.7.4 stores an ndarray vector lane by lane and reloads the
+    # array's data pointer and shape after each store: written as L-lane rows, the state took ~8
+    # instructions a byte (at 512x512 uint8 in 256-frame chunks, 48 of the 127 ms of a call);
+    # packed, a row of 8 uint8 lanes is one 8-byte store and a row of 8 float32 lanes four.
+    def packing(DT):
+        nbits = 8 * _ITEMSIZE[DT]
+        per = 64 // nbits  # lanes per word
+        words = L // per
+
+        @ti.func
+        def bits(lane):  # a float32 lane's bits; an integer lane as it is
+            return ti.bit_cast(lane, ti.u32) if ti.static(DT == ti.f32) else lane
+
+        @ti.func
+        def pack(v):
+            out = ti.Vector.zero(ti.u64, words)
+            for w in ti.static(range(words)):
+                word = ti.u64(0)
+                for q in ti.static(range(per)):
+                    word |= ti.cast(bits(v[w * per + q]), ti.u64) << ti.static(nbits * q)
+                out[w] = word
+            return out
+
+        @ti.func
+        def store(word: ti.template(), base, v):
+            p = pack(v)
+            for w in ti.static(range(words)):
+                word[base + w] = p[w]
+
+        return words, store
+
+    WX, store_x = packing(XT)  # rows of the input type
+    WF, store_f = packing(ti.f32)  # float32 rows
+
     @ti.kernel
     def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G' >= G)
                 coef: ti.types.ndarray(dtype=ti.f32, ndim=2),  # (NS, 5)
+                # the state, read as rows of lanes:
                 zi: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 NS)
                 wx: ti.types.ndarray(dtype=VX, ndim=2),  # (G, 2 n0): I max block | I min block
                 wg: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 n0): g max block | g min block
@@ -132,6 +198,11 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                 wk: ti.types.ndarray(dtype=VX, ndim=2),  # (G, KR): ring of I_A (integer input)
                 px: ti.types.ndarray(dtype=VX, ndim=2),  # (G, 2): running I max, I min of the block
                 pg: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 4): running g max, g min, K sum*, G sum
+                # ... and the same memory written as packed words (WX or WF words a row):
+                zi_w: ti.types.ndarray(dtype=ti.u64, ndim=1), wx_w: ti.types.ndarray(dtype=ti.u64, ndim=1),
+                wg_w: ti.types.ndarray(dtype=ti.u64, ndim=1), wm_w: ti.types.ndarray(dtype=ti.u64, ndim=1),
+                wk_w: ti.types.ndarray(dtype=ti.u64, ndim=1), px_w: ti.types.ndarray(dtype=ti.u64, ndim=1),
+                pg_w: ti.types.ndarray(dtype=ti.u64, ndim=1),
                 lane: ti.types.ndarray(dtype=core.vec(L, ti.i32), ndim=2),  # (G, 3): x, y, is-a-pixel
                 n_g: ti.i32, j0: ti.i32, jf0: ti.i32, fresh: ti.i32, valid_from: ti.i32, nf_div: ti.f32,
                 theta1: ti.f32, theta2: ti.f32, stripe: ti.i32,
@@ -192,14 +263,20 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
             nfd = nf_div
             th1 = theta1
             th2 = theta2
+            # Software-pipelined: the frame and its band-pass are computed one iteration ahead, so
+            # that the load and the filter's ~25 cycles of latency are not at the head of every
+            # frame's chain of dependent operations (extrema, sums, divisions, count).
+            x_next = xconst(0)
+            g_next = ti.Vector.zero(ti.f32, L)
+            if n_frames > 0:
+                x_next = frames[0, gi]
+                g_next = iir(z, cf, x_next)
             for t in range(n_frames):
-                x = frames[t, gi]
-                g = ti.cast(x, ti.f32)
-                for s_ in ti.static(range(NS)):
-                    out = cf[s_, 0] * g + getr(z, 2 * s_)
-                    setr(z, 2 * s_, cf[s_, 1] * g - cf[s_, 3] * out + getr(z, 2 * s_ + 1))
-                    setr(z, 2 * s_ + 1, cf[s_, 2] * g - cf[s_, 4] * out)
-                    g = out
+                x = x_next
+                g = g_next
+                if t + 1 < n_frames:
+                    x_next = frames[t + 1, gi]
+                    g_next = iir(z, cf, x_next)
                 if fill_first != 0 and t == 0:
                     # history = copies of the first values; I_A = g_A = 0 there, so K and G sums are 0
                     for k in range(n0):
@@ -304,22 +381,22 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                         map_f[((m * 3 + 1) * n_groups + gi) * L + l] = gg[l]
                         map_f[((m * 3 + 2) * n_groups + gi) * L + l] = ratio[l]
             for r in ti.static(range(2 * NS)):
-                zi[gi, r] = getr(z, r)
+                store_f(zi_w, (gi * 2 * NS + r) * WF, getr(z, r))
             for k in range(R0):
-                wx[gi, k] = getr(bx, k)
-                wg[gi, k] = getr(bg, k)
+                store_x(wx_w, (gi * R0 + k) * WX, getr(bx, k))
+                store_f(wg_w, (gi * R0 + k) * WF, getr(bg, k))
             for k in range(RF):
-                wm[gi, k] = getr(bm, k)
+                store_f(wm_w, (gi * RF + k) * WF, getr(bm, k))
             if ti.static(INT_K):
                 for k in range(KR):
-                    wk[gi, k] = getr(bk, k)
+                    store_x(wk_w, (gi * KR + k) * WX, getr(bk, k))
                 pk = ti.cast(sKi, ti.f32)
-            px[gi, 0] = pxmax
-            px[gi, 1] = pxmin
-            pg[gi, 0] = pgmax
-            pg[gi, 1] = pgmin
-            pg[gi, 2] = pk
-            pg[gi, 3] = pG
+            store_x(px_w, (gi * 2 + 0) * WX, pxmax)
+            store_x(px_w, (gi * 2 + 1) * WX, pxmin)
+            store_f(pg_w, (gi * 4 + 0) * WF, pgmax)
+            store_f(pg_w, (gi * 4 + 1) * WF, pgmin)
+            store_f(pg_w, (gi * 4 + 2) * WF, pk)
+            store_f(pg_w, (gi * 4 + 3) * WF, pG)
 
     return feature
 
@@ -395,7 +472,7 @@ class VibrationFeature(FeatureStream):
     The filter starts in the steady state of the first frame and the windows start filled with the
     first frame's values, so a static scene reports nothing from frame 0. ``G / K`` is 0 where
     ``K == 0``. The first :attr:`warmup` frames are reported invalid and empty. Per-pixel state
-    (about ``4 * (2 n_sections + 4 n0 + 2 nf + 6)`` bytes a pixel) lives on the device between calls.
+    (about ``4 * (2 n_sections + 4 n0 + 2 nf + 6)`` bytes a pixel) is kept between calls.
     """
 
     def __init__(self, sos, frame_shape, n0, nf, theta1, theta2, *, settle=None):
@@ -414,21 +491,21 @@ class VibrationFeature(FeatureStream):
         lane = np.ascontiguousarray(lane.reshape(3, G, L).transpose(1, 0, 2), dtype=np.int32)
         stripe = max(1, (2**30) // (L * max(H, W)))
         n_stripes = -(-G // stripe)
-        mk = ti.Vector.ndarray
-        xt = core.ti_dtype(dtype)
         int_k = _int_k(dtype, self.nf)
-        st = {
-            "L": L, "G": G, "stripe": stripe, "n_stripes": n_stripes, "dtype": np.dtype(dtype),
-            "zi": mk(L, ti.f32, shape=(G, 2 * ns)),
-            "wx": mk(L, xt, shape=(G, 2 * self.n0)),
-            "wg": mk(L, ti.f32, shape=(G, 2 * self.n0)),
-            "wm": mk(L, ti.f32, shape=(G, self.nf if int_k else 2 * self.nf)),
-            "wk": mk(L, xt, shape=(G, self.nf if int_k else 1)),
-            "px": mk(L, xt, shape=(G, 2)),
-            "pg": mk(L, ti.f32, shape=(G, 4)),
-            "lane": mk(L, ti.i32, shape=(G, 3)),
-        }
-        st["lane"].from_numpy(lane)
+
+        f32 = np.float32
+        rows = {"zi": (f32, 2 * ns), "wx": (dtype, 2 * self.n0), "wg": (f32, 2 * self.n0),
+                "wm": (f32, self.nf if int_k else 2 * self.nf), "wk": (dtype, self.nf if int_k else 1),
+                "px": (dtype, 2), "pg": (f32, 4)}
+        st = {"L": L, "G": G, "stripe": stripe, "n_stripes": n_stripes, "dtype": np.dtype(dtype),
+              "lane": lane, "args": []}
+        # NumPy arrays: the CPU backend passes them to the kernel in place. Each buffer goes in twice,
+        # as (G, rows, L) lanes to read and as the flat words the kernel writes (see _feature_kernel).
+        for name, (dt, n) in rows.items():
+            words = np.zeros(G * _state_words(L, dt, n), np.uint64)
+            st[name] = words.view(dt).reshape(G, n, L)
+            st["args"].append(st[name])
+        st["args"] += [st[name].reshape(-1).view(np.uint64) for name in rows]
         self._state = st
 
     def _process_staged(self, frames, maps):
@@ -485,7 +562,7 @@ class VibrationFeature(FeatureStream):
         fresh = 1 if first == 0 else 0
         if fresh:
             zi = sosfilt_frames_zi(self.sos, frames[0])
-            st["zi"].from_numpy(core.state_to_groups(zi, L).reshape(G, -1, L))
+            st["zi"][...] = core.state_to_groups(zi, L).reshape(G, -1, L)
         fr = _padded_groups(frames, L, st.get("groups"))
         if fr.shape[1] != G:
             st["groups"] = fr  # our own padded buffer: reused by the next chunk of this size
@@ -499,7 +576,7 @@ class VibrationFeature(FeatureStream):
         # the fused kernel runs on CPU only, where NumPy outputs are written in place (no copies)
         mf = np.empty((len(want), 3, G, L) if want else (1, 1, 1, 1), np.float32)
         with compile_options(**self._compile_options):
-            kern(fr, self._coef, st["zi"], st["wx"], st["wg"], st["wm"], st["wk"], st["px"], st["pg"], st["lane"],
+            kern(fr, self._coef, *st["args"], st["lane"],
                  G, first % self.n0, first % self.nf, fresh, valid_from, np.float32(self.nf),
                  np.float32(self.theta1), np.float32(self.theta2), st["stripe"],
                  acc, box, slot, mf.reshape(-1))

@@ -116,5 +116,5 @@ def test_declared_state_is_the_kernels_state(taichi_arch):
         feat.process(np.zeros((4, 8, 16), dtype))
         st = feat._state
         names = ("zi", "wx", "wg", "wm", "wk", "px", "pg", "lane")
-        nbytes = sum(st[k].to_numpy().nbytes for k in names)
+        nbytes = sum(np.asarray(st[k]).nbytes for k in names)
         assert nbytes / (st["G"] * st["L"]) == vibration.state_bytes(np.dtype(dtype).itemsize, 2, 18, 72)
