@@ -10,6 +10,8 @@ well).
 Run with ``vibrotrack bench correlation`` (``--quick``, ``--arch``, ``--sizes``).
 """
 
+import math
+
 import cv2
 import numpy as np
 
@@ -58,17 +60,34 @@ def _cv2_one(img, tpl):
     return _cv2_rgb_mean(img, tpl)
 
 
-def roofline_work(record):
-    """Bytes and operations per correlation output of a correlation record, counted for the direct
-    form of docs/method.md §2.1 (see :mod:`vibrotrack.bench.roofline`).
+def fft_ops(H, W, h, w):
+    """Operations of the FFT path for one channel of one ``H x W`` frame and an ``h x w`` template,
+    counted for the transforms it runs (:func:`~vibrotrack.kernels._correlation.spectral.fft_geometry`:
+    the frame's left and right halves packed as the real and imaginary parts of one ``N0 x N1``
+    complex plane) at the conventional ``5 n log2 n`` operations of a complex transform of ``n``
+    points: the forward row transforms of the ``H`` image rows (the padding rows are zeros and not
+    transformed), the forward and inverse column transforms of all ``N1`` columns, the product with
+    the template's spectrum between them (a complex multiply, 6 a point) and the inverse row
+    transforms of the ``oh`` output rows."""
+    from vibrotrack.kernels._correlation.spectral import fft_geometry
 
-    An output of a ``t x t`` template over ``c`` channels is ``2 t^2 c`` operations of the direct sum
-    (a multiply-add per template pixel and channel), plus its normalisation, counted 10 (window sum
-    and sum of squares from integral images, the variance, a square root, a division) per channel.
-    Bytes: the float32 output written (4) and the frame read once (its ``c`` samples per pixel of
-    the dtype's size, spread over the outputs). A spectral (FFT) method does fewer operations than
-    this count, so its compute fraction can pass 1: the column then says how far it beats the direct
-    form's roof.
+    g = fft_geometry(H, W, h, w)
+    N0, N1 = g["N0"], g["N1"]
+    row = 5 * N1 * math.log2(N1)
+    col = 5 * N0 * math.log2(N0)
+    return (H + g["oh"]) * row + N1 * 2 * col + 6 * N0 * N1
+
+
+def roofline_work(record):
+    """Bytes and operations per correlation output of a correlation record (see
+    :mod:`vibrotrack.bench.roofline`), counted for the method the record ran.
+
+    Each output of a ``t x t`` template over ``c`` channels costs, per channel, its normalisation
+    (window sum and sum of squares from integral images, the variance, a square root, a division:
+    10) and its share of the numerator: with ``method="direct"`` the direct sum of docs/method.md
+    §2.1 (a multiply-add per template pixel, ``2 t^2``), with ``"fft"`` the frame's transforms
+    (:func:`fft_ops`) spread over its outputs. Bytes: the float32 output written (4) and the frame
+    read once (its ``c`` samples per pixel of the dtype's size, spread over the outputs).
     """
     p = record["params"]
     if "template" not in p or "x" not in record["size"]:
@@ -77,8 +96,12 @@ def roofline_work(record):
     t, c = p["template"], p.get("channels", 1)
     outputs = (h - t + 1) * (w - t + 1)
     itemsize = _ITEMSIZE.get(p.get("dtype", "uint8"), 1)
+    if p.get("method") == "fft":
+        numerator = fft_ops(h, w, t, t) / outputs
+    else:
+        numerator = 2 * t * t
     return {"unit": "output", "units_per_item": outputs, "bytes": 4 + c * itemsize * w * h / outputs,
-            "ops": 2 * t * t * c + 10 * c}
+            "ops": c * (numerator + 10)}
 
 
 def run_suite(quick=False, sizes=None, templates=None, repeats=None, dtypes=None):

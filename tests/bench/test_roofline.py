@@ -118,3 +118,23 @@ def test_declared_state_is_the_kernels_state(taichi_arch):
         names = ("zi", "wx", "wg", "wm", "wk", "px", "pg", "lane")
         nbytes = sum(np.asarray(st[k]).nbytes for k in names)
         assert nbytes / (st["G"] * st["L"]) == vibration.state_bytes(np.dtype(dtype).itemsize, 2, 18, 72)
+
+
+def test_correlation_work_follows_the_method():
+    """The FFT path's operations are its transforms' (they do not grow with the template), the
+    direct path's the direct sum's; at 640x480 a frame's transforms are N0 x N1 = 512 x 384."""
+    from vibrotrack.bench import correlation
+
+    def work(method, t, channels=1):
+        rec = {"params": {"template": t, "channels": channels, "dtype": "uint8", "method": method},
+               "size": "640x480"}
+        return correlation.roofline_work(rec)
+
+    outputs = (480 - 16 + 1) * (640 - 16 + 1)
+    rows = (480 + 465) * 5 * 384 * np.log2(384)
+    cols = 384 * 2 * 5 * 512 * np.log2(512)
+    assert work("fft", 16)["ops"] == pytest.approx((rows + cols + 6 * 512 * 384) / outputs + 10)
+    assert work("fft", 16, channels=3)["ops"] == pytest.approx(3 * work("fft", 16)["ops"])
+    assert work("fft", 128)["ops"] < 2 * work("fft", 16)["ops"]  # fewer outputs, the same transforms
+    assert work("direct", 16)["ops"] == 2 * 16 * 16 + 10
+    assert work("direct", 128)["ops"] == 2 * 128 * 128 + 10
