@@ -30,7 +30,7 @@ from vibrotrack.bench.records import record, references_wanted, time_call, time_
 FS, F0, HW, N0, NF = 2000.0, 110.0, 10.0, 18, 72
 SIZES = (64, 128, 256, 512, 1024, 2048)
 #: ``--quick``: a smoke test of the suite (figures not meaningful): a frame under 4 KiB and one of
-#: 4 KiB (which ``process`` copies into padded rows first, see :func:`roofline_work`)
+#: 4 KiB
 QUICK_SIZES = (48, 64)
 
 
@@ -55,7 +55,7 @@ def _chunk_frames(n, quick):
     costs as much as ~100 frames of the kernel's own work at 512x512 on a 2-core host: per-frame cost
     falls with longer chunks (measured on a 2.0 GHz Xeon, one thread: 36, 86 and 124 Mpixel-frames/s
     for chunks of 32, 128 and 512 frames), and a size measured with shorter chunks looks slower per
-    pixel. 256 frames of 2048x2048 are 1 GiB, the kernel's padded copy another and its state 2.4 GB."""
+    pixel. 256 frames of 2048x2048 are 1 GiB and the kernel's state 2.4 GB."""
     if quick:
         return 64 if n <= 512 else 16
     return 256
@@ -158,8 +158,8 @@ def roofline_work(record):
     """Bytes and operations per pixel-frame of a ``VibrationFeature`` record (see :mod:`vibrotrack.bench.roofline`).
 
     Bytes: the frame's pixel is read once by the kernel (the input type's size); where the frame's
-    size would alias in the L1 cache (a multiple of 4 KiB) ``process`` first copies the chunk into
-    padded rows (read and write: twice more); and every call reads and writes the whole per-pixel
+    pixels do not fill whole groups of lanes ``process`` first copies the chunk into groups with the
+    last one padded (read and write: twice more); and every call reads and writes the whole per-pixel
     state once (:func:`state_bytes`, twice, over the ``chunk_frames`` frames of the call). Only the
     Taichi records have a roofline (the references' own layouts differ).
     """
@@ -167,12 +167,9 @@ def roofline_work(record):
         return None
     p = record["params"]
     itemsize = np.dtype(p.get("dtype", "uint8")).itemsize
-    from vibrotrack.kernels._vibration.feature import _group_padding, _int_k, fused_layout
+    from vibrotrack.kernels._vibration.feature import _int_k, fused_layout
 
-    lanes = fused_layout()[0]
-    groups = -(-record["pixels"] // lanes)
-    unit = lanes * itemsize
-    padded = _group_padding(groups * unit, unit) > 0
+    padded = record["pixels"] % fused_layout()[0] != 0
     state = state_bytes(itemsize, p["sections"], p["n0"], p["nf"])
     nbytes = itemsize * (3 if padded else 1) + 2 * state / p["chunk_frames"]
     ops = feature_ops(p["sections"], p["n0"], p["nf"], _int_k(np.dtype(p.get("dtype", "uint8")), p["nf"]))

@@ -188,7 +188,7 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
     WF, store_f = packing(ti.f32)  # float32 rows
 
     @ti.kernel
-    def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G' >= G)
+    def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G)
                 coef: ti.types.ndarray(dtype=ti.f32, ndim=2),  # (NS, 5)
                 # the state, read as rows of lanes:
                 zi: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 NS)
@@ -265,7 +265,12 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
             th2 = theta2
             # Software-pipelined: the frame and its band-pass are computed one iteration ahead, so
             # that the load and the filter's ~25 cycles of latency are not at the head of every
-            # frame's chain of dependent operations (extrema, sums, divisions, count).
+            # frame's chain of dependent operations (extrema, sums, divisions, count). The load
+            # ahead also hides where a frame is a multiple of 4 KiB (512x512 uint8, 640x480): a
+            # thread's reads of one group from frame after frame then fall in one L1 and L2 set
+            # and come from L3, which without the pipelining cost enough that process() copied
+            # such chunks into padded rows; with it the copy only cost its 6.5 ms a 512x512 chunk
+            # (2,986 vs 2,769 frames/s without and with it, medians of 20 alternating calls).
             x_next = xconst(0)
             g_next = ti.Vector.zero(ti.f32, L)
             if n_frames > 0:
@@ -401,46 +406,6 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
     return feature
 
 
-@functools.lru_cache(maxsize=64)
-def _group_padding(row_bytes, unit):
-    """Bytes to add to a frame of ``row_bytes`` so that 64 consecutive frames' reads at one offset fall
-    in (nearly) 64 different L1 sets (4 KiB period, 64-byte lines); 0 when they already do."""
-    def sets(b):
-        return len({(t * b) % 4096 // 64 for t in range(64)})
-    if row_bytes < 4096 or sets(row_bytes) >= 48:
-        return 0
-    return next(p for p in range(unit, 4096 + unit, unit) if sets(row_bytes + p) >= 60)
-
-
-def _padded_groups(frames, L, buf=None):
-    """``(T, H, W)`` -> ``(T, G', L)`` pixel groups, ``G' >= G``, with a frame stride that does not alias.
-
-    The kernel reads one ``L``-pixel group from every frame of the chunk in turn. When a frame's size
-    is a multiple of 4096 bytes (512x512 uint8, 640x480, ...) those reads all fall in the same few
-    cache sets and can evict each other before the next group (the same cache lines) needs them:
-    measured at 512x512, the same kernel ran from 1,900 to 2,550 frames/s between processes
-    without padding, and at a steady ~2,600 (kernel only) with it. A few padding groups per frame
-    spread the reads over the sets; they are left uninitialised, since the kernel reads only the
-    first ``G`` groups. ``buf`` (a previous return value of the same shape) is reused when given:
-    a fresh 67 MB buffer per 256-frame 512x512 chunk costs twice the copy in page faults.
-    """
-    T = frames.shape[0]
-    P = frames.shape[1] * frames.shape[2]
-    G = core.n_groups(P, L)
-    unit = L * frames.dtype.itemsize
-    pad = _group_padding(G * unit, unit)
-    if pad == 0:
-        return core.to_groups(frames, L)
-    Gp = G + pad // unit
-    if buf is None or buf.shape != (T, Gp, L) or buf.dtype != frames.dtype:
-        buf = np.empty((T, Gp, L), frames.dtype)
-    flat = buf.reshape(T, Gp * L)
-    flat[:, :P] = frames.reshape(T, P)
-    if P < G * L:
-        flat[:, P:G * L] = flat[:, P - 1:P]  # the last group's padding lanes repeat the last pixel
-    return buf
-
-
 class VibrationFeature(FeatureStream):
     """Streaming vibration feature of the vibration paper (docs/method.md §1), one fused Taichi kernel per chunk.
 
@@ -563,9 +528,7 @@ class VibrationFeature(FeatureStream):
         if fresh:
             zi = sosfilt_frames_zi(self.sos, frames[0])
             st["zi"][...] = core.state_to_groups(zi, L).reshape(G, -1, L)
-        fr = _padded_groups(frames, L, st.get("groups"))
-        if fr.shape[1] != G:
-            st["groups"] = fr  # our own padded buffer: reused by the next chunk of this size
+        fr = core.to_groups(frames, L)  # a view unless the last group needs padding lanes
         want = maps_wanted(maps, first, T)
         slot = np.full(T, -1, np.int32)
         slot[want] = np.arange(len(want), dtype=np.int32)

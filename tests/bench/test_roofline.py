@@ -61,8 +61,10 @@ def test_vibration_declaration():
     r = _record(items=64)
     w = vibration.roofline_work(r)
     state = vibration.state_bytes(1, 2, 18, 72)
-    # 512 x 512 uint8 frames are a multiple of 4 KiB: process copies them into padded rows first
-    assert w["bytes"] == pytest.approx(3 + 2 * state / 64)
+    # 512 x 512 pixels fill whole groups of lanes: the kernel reads the chunk in place
+    assert w["bytes"] == pytest.approx(1 + 2 * state / 64)
+    odd = vibration.roofline_work(_record(items=64, size="501x499", pixels=501 * 499))  # a padded last group
+    assert odd["bytes"] == pytest.approx(3 + 2 * state / 64)
     longer = vibration.roofline_work(_record(items=256))
     assert longer["bytes"] < w["bytes"] and longer["ops"] == w["ops"]
     assert vibration.roofline_work(_record(kernel="WholeArrayFeature")) is None

@@ -198,8 +198,9 @@ def test_bad_input_is_a_clear_error(arch):
         kernels.VibrationFeature(SOS2, (6,), 18, 72, 30, 0.5)
 
 
-def test_frames_of_4_kib_multiples_padded_and_chunked(arch):
-    # 64x64 uint8 is 4096 bytes a frame: the CPU kernel reads them through a padded, reused buffer
+def test_frames_of_4_kib_multiples_and_chunked(arch):
+    # 64x64 uint8 is 4096 bytes a frame: the CPU kernel reads one group from frame after frame in
+    # one cache set (the loads are issued a frame ahead), the chunk in place
     frames = scene(T=200, H=64, W=64, freqs=((F0, (20, 40, 10, 30)),))
     feat = kernels.VibrationFeature(SOS2, (64, 64), 18, 72, 30, 0.5, settle=30)
     whole = feat.process(frames, maps=[199])
