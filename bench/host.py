@@ -154,14 +154,22 @@ def measure_vector_peak(timeout=180):
         return None
 
 
-def nominal_peak(isa, cores, mhz):
+def nominal_peak(isa, cores, mhz, vendor=None, family=None, model=None):
     """Float32 GFLOP/s from the data sheet arithmetic: cores x GHz x lanes x 2 (a fused multiply-add)
     x 2 (two FMA ports, as on Intel Haswell..Sapphire Rapids server cores and AMD Zen), lanes 16
-    with AVX-512, 8 with AVX2/FMA, 4 otherwise; None without the clock. The clock is the one
-    /proc/cpuinfo reports (base or current, not turbo), so this is a rough figure."""
+    with AVX-512, 8 with AVX2/FMA, 4 otherwise, and 4 on AMD Zen 1 and Zen+ (family 23, models
+    below 0x30), whose 128-bit units run a 256-bit operation as two halves; None without the clock.
+    The clock is the one /proc/cpuinfo reports (base or current, not turbo), so this is a rough
+    figure."""
     if not mhz or not cores:
         return None
     lanes = 16 if "avx512f" in isa else 8 if "fma" in isa else 4
+    try:
+        zen1 = vendor == "AuthenticAMD" and int(family) == 23 and int(model) < 0x30
+    except (TypeError, ValueError):
+        zen1 = False
+    if zen1:
+        lanes = min(lanes, 4)
     return round(cores * float(mhz) / 1e3 * lanes * 2 * 2, 1)
 
 
@@ -208,7 +216,8 @@ def host_fingerprint(bandwidth=False):
         "memory_bandwidth_gbs": measure_bandwidth() if bandwidth else None,
         "memory_bandwidth_all_cores_gbs": measure_bandwidth(threads=cores or 1) if bandwidth else None,
         "vector_peak_gflops": measure_vector_peak() if bandwidth else None,
-        "nominal_peak_gflops": nominal_peak(isa, cores, info.get("cpu mhz")),
+        "nominal_peak_gflops": nominal_peak(isa, cores, info.get("cpu mhz"), info.get("vendor_id"),
+                                            info.get("cpu family"), info.get("model")),
         "load_average": load,
     }
 

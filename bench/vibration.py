@@ -157,21 +157,25 @@ def feature_ops(sections, n0, nf, int_k):
 def roofline_work(record):
     """Bytes and operations per pixel-frame of a ``VibrationFeature`` record (see :mod:`vibrotrack.bench.roofline`).
 
-    Bytes: the frame's pixel is read once by the kernel (the input type's size); where the frame's
-    pixels do not fill whole groups of lanes ``process`` first copies the chunk into groups with the
-    last one padded (read and write: twice more); and every call reads and writes the whole per-pixel
-    state once (:func:`state_bytes`, twice, over the ``chunk_frames`` frames of the call). Only the
-    Taichi records have a roofline (the references' own layouts differ).
+    Bytes: the frame's pixel is read once by the kernel (the input type's size); ``process`` first
+    copies the chunk (read and write: twice more, each time) where the frame's pixels do not fill
+    whole groups of lanes (the last group padded) and where the frame's size asks for padded rows
+    (:func:`~vibrotrack.kernels._vibration.feature.frame_padding`: 512x512 uint8 and every multiple
+    of 32 KiB); and every call reads and writes the whole per-pixel state once (:func:`state_bytes`,
+    twice, over the ``chunk_frames`` frames of the call). Only the Taichi records have a roofline
+    (the references' own layouts differ).
     """
     if record["kernel"] != "VibrationFeature" or not record.get("pixels"):
         return None
     p = record["params"]
     itemsize = np.dtype(p.get("dtype", "uint8")).itemsize
-    from vibrotrack.kernels._vibration.feature import _int_k, fused_layout
+    from vibrotrack.kernels._vibration.feature import _int_k, frame_padding, fused_layout
 
-    padded = record["pixels"] % fused_layout()[0] != 0
+    L = fused_layout()[0]
+    groups = -(-record["pixels"] // L)
+    copies = int(record["pixels"] % L != 0) + int(frame_padding(groups * L * itemsize) != 0)
     state = state_bytes(itemsize, p["sections"], p["n0"], p["nf"])
-    nbytes = itemsize * (3 if padded else 1) + 2 * state / p["chunk_frames"]
+    nbytes = itemsize * (1 + 2 * copies) + 2 * state / p["chunk_frames"]
     ops = feature_ops(p["sections"], p["n0"], p["nf"], _int_k(np.dtype(p.get("dtype", "uint8")), p["nf"]))
     return {"unit": "pixel-frame", "units_per_item": record["pixels"], "bytes": nbytes, "ops": ops}
 

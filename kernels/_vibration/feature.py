@@ -86,6 +86,29 @@ def fused_layout():
     return _LAYOUTS[512 if cpu_vector_bits() >= 512 else 256]
 
 
+#: Frames whose size in bytes is a multiple of this are copied into rows one page and one cache line
+#: longer before the kernel reads them (see :func:`frame_padding`).
+TLB_CONFLICT_BYTES = 8 * 4096
+#: The padding: 4096 + 64 bytes, a whole number of groups for every layout (8 to 64 bytes a group).
+FRAME_PADDING_BYTES = 4096 + 64
+
+
+def frame_padding(frame_bytes):
+    """Bytes of padding after each frame of ``frame_bytes`` bytes in the chunk the kernel reads.
+
+    The kernel takes one group of pixels through frame after frame of the chunk, so that a group's
+    reads lie one frame apart: one 4 KiB page each, 256 pages for a 256-frame chunk, shared with the
+    next groups of the same page. Where a frame is a multiple of 8 pages those pages fall in an
+    eighth of a set-associative TLB's sets (or fewer) and evict each other before the next group
+    needs them, so that every read walks the page table (slow in a virtual machine). Measured on a
+    2-core AMD EPYC family 23 model 1 (Zen 1, KVM, 4 KiB pages only), 256-frame uint8 chunks:
+    256x256, 512x512, 512x576 and 1024x1024 ran 1.7-2.3x faster copied into padded rows (copy
+    included), while 512x528, 512x544 and 640x480 (2, 4 and 75 pages: odd multiples of at most 4)
+    ran as fast either way. Returns 0 for frames that need no padding.
+    """
+    return FRAME_PADDING_BYTES if frame_bytes % TLB_CONFLICT_BYTES == 0 else 0
+
+
 @functools.cache
 def _feature_kernel(NS, L, in_dtype, n0, nf):
     """The fused CPU kernel for ``NS`` sections, ``L`` lanes, input dtype and windows ``n0``, ``nf``.
@@ -265,12 +288,11 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
             th2 = theta2
             # Software-pipelined: the frame and its band-pass are computed one iteration ahead, so
             # that the load and the filter's ~25 cycles of latency are not at the head of every
-            # frame's chain of dependent operations (extrema, sums, divisions, count). The load
-            # ahead also hides where a frame is a multiple of 4 KiB (512x512 uint8, 640x480): a
-            # thread's reads of one group from frame after frame then fall in one L1 and L2 set
-            # and come from L3, which without the pipelining cost enough that process() copied
-            # such chunks into padded rows; with it the copy only cost its 6.5 ms a 512x512 chunk
-            # (2,986 vs 2,769 frames/s without and with it, medians of 20 alternating calls).
+            # frame's chain of dependent operations (extrema, sums, divisions, count). On a Zen 3
+            # the load ahead also hid the cache-set conflicts of frames of 4 KiB multiples (a
+            # thread's reads of one group from frame after frame in one L1 and L2 set); the TLB
+            # conflicts of frames of 32 KiB multiples it does not hide on every host, so process()
+            # copies such chunks into padded rows (see frame_padding).
             x_next = xconst(0)
             g_next = ti.Vector.zero(ti.f32, L)
             if n_frames > 0:
@@ -488,6 +510,24 @@ class VibrationFeature(FeatureStream):
         st["args"] += [st[name].reshape(-1).view(np.uint64) for name in rows]
         self._state = st
 
+    def _groups(self, frames, L):
+        """The chunk ``(T, H, W)`` as the kernel reads it, ``(T, G', L)`` pixel groups, ``G' >= G``:
+        a view where the frames need no padding (:func:`frame_padding`) and fill whole groups, else
+        a copy into a buffer kept for the next chunk whose padding groups the kernel never reads."""
+        fr = core.to_groups(frames, L)  # a view unless the last group needs padding lanes
+        T, G, _ = fr.shape
+        unit = L * fr.dtype.itemsize
+        pad = frame_padding(G * unit)
+        if pad == 0:
+            return fr
+        Gp = G + pad // unit
+        buf = self._state.get("padded")
+        if buf is None or buf.shape[0] < T or buf.shape[1:] != (Gp, L) or buf.dtype != fr.dtype:
+            buf = self._state["padded"] = np.empty((T, Gp, L), fr.dtype)
+        out = buf[:T]
+        out[:, :G] = fr
+        return out
+
     def _process_staged(self, frames, maps):
         """Non-CPU archs: the per-stage kernels chained, state carried, reductions by NumPy.
 
@@ -543,7 +583,7 @@ class VibrationFeature(FeatureStream):
         if fresh:
             zi = sosfilt_frames_zi(self.sos, frames[0])
             st["zi"][...] = core.state_to_groups(zi, L).reshape(G, -1, L)
-        fr = core.to_groups(frames, L)  # a view unless the last group needs padding lanes
+        fr = self._groups(frames, L)
         want = maps_wanted(maps, first, T)
         slot = np.full(T, -1, np.int32)
         slot[want] = np.arange(len(want), dtype=np.int32)

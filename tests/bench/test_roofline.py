@@ -5,7 +5,7 @@ kernel's own buffers. Nothing here times anything."""
 import numpy as np
 import pytest
 
-from vibrotrack.bench import report, roofline, vibration
+from vibrotrack.bench import host, report, roofline, vibration
 
 HOST = {"cpu_model": "Test CPU", "cpu_family": "6", "model": "85", "cores": 2, "isa": ["avx2", "avx512f"],
         "caches": {"L2": "1024K"}, "taichi": "1.7.4", "llvm": "15", "memory_bandwidth_gbs": 5.0,
@@ -61,10 +61,14 @@ def test_vibration_declaration():
     r = _record(items=64)
     w = vibration.roofline_work(r)
     state = vibration.state_bytes(1, 2, 18, 72)
-    # 512 x 512 pixels fill whole groups of lanes: the kernel reads the chunk in place
-    assert w["bytes"] == pytest.approx(1 + 2 * state / 64)
+    # 512 x 512 uint8 fills whole groups of lanes, but its frames (64 pages) are copied into padded rows
+    assert w["bytes"] == pytest.approx(3 + 2 * state / 64)
     odd = vibration.roofline_work(_record(items=64, size="501x499", pixels=501 * 499))  # a padded last group
     assert odd["bytes"] == pytest.approx(3 + 2 * state / 64)
+    vga = vibration.roofline_work(_record(items=64, size="640x480", pixels=640 * 480))  # read in place
+    assert vga["bytes"] == pytest.approx(1 + 2 * state / 64)
+    both = vibration.roofline_work(_record(items=64, size="32767x1", pixels=32767))  # both copies
+    assert both["bytes"] == pytest.approx(5 + 2 * state / 64)
     longer = vibration.roofline_work(_record(items=256))
     assert longer["bytes"] < w["bytes"] and longer["ops"] == w["ops"]
     assert vibration.roofline_work(_record(kernel="WholeArrayFeature")) is None
@@ -120,6 +124,15 @@ def test_declared_state_is_the_kernels_state(taichi_arch):
         names = ("zi", "wx", "wg", "wm", "wk", "px", "pg", "lane")
         nbytes = sum(np.asarray(st[k]).nbytes for k in names)
         assert nbytes / (st["G"] * st["L"]) == vibration.state_bytes(np.dtype(dtype).itemsize, 2, 18, 72)
+
+
+def test_nominal_peak_counts_zen1_as_128_bit():
+    avx2 = ["sse4_2", "avx", "avx2", "fma"]
+    assert host.nominal_peak(avx2, 2, "2000", "AuthenticAMD", "25", "1") == 128.0  # Zen 3: 8 lanes
+    assert host.nominal_peak(avx2, 2, "2000", "AuthenticAMD", "23", "1") == 64.0  # Zen 1: two halves
+    assert host.nominal_peak(avx2, 2, "2000", "AuthenticAMD", "23", "49") == 128.0  # Zen 2 (0x31)
+    assert host.nominal_peak(avx2 + ["avx512f"], 2, "2000", "GenuineIntel", "6", "85") == 256.0
+    assert host.nominal_peak(avx2, 2, None) is None
 
 
 def test_correlation_work_follows_the_method():

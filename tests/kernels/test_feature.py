@@ -198,14 +198,17 @@ def test_bad_input_is_a_clear_error(arch):
         kernels.VibrationFeature(SOS2, (6,), 18, 72, 30, 0.5)
 
 
-def test_frames_of_4_kib_multiples_and_chunked(arch):
-    # 64x64 uint8 is 4096 bytes a frame: the CPU kernel reads one group from frame after frame in
-    # one cache set (the loads are issued a frame ahead), the chunk in place
-    frames = scene(T=200, H=64, W=64, freqs=((F0, (20, 40, 10, 30)),))
-    feat = kernels.VibrationFeature(SOS2, (64, 64), 18, 72, 30, 0.5, settle=30)
+@pytest.mark.parametrize("H, W, padded", [(64, 64, False), (128, 256, True)])
+def test_frames_of_4_and_32_kib_multiples_and_chunked(arch, H, W, padded):
+    # 64x64 uint8 is one 4 KiB page a frame: the CPU kernel reads the chunk in place; 128x256 is 8
+    # pages, whose reads of one group from frame after frame would share a few TLB sets: the
+    # chunk is copied into padded rows (kept for the next chunks, longer or shorter)
+    frames = scene(T=200, H=H, W=W, freqs=((F0, (20, 40, 10, 30)),))
+    feat = kernels.VibrationFeature(SOS2, (H, W), 18, 72, 30, 0.5, settle=30)
     whole = feat.process(frames, maps=[199])
     assert whole.count[feat.warmup:].min() > 0
     if arch == "cpu":
+        assert ("padded" in feat._state) == padded
         K, G, ratio, V, reduced = per_stage(SOS2, frames, 18, 72, 30, 0.5, feat.warmup)
         for name, a in zip(FIELDS, reduced):
             np.testing.assert_array_equal(getattr(whole, name), a, err_msg=name)
@@ -215,12 +218,29 @@ def test_frames_of_4_kib_multiples_and_chunked(arch):
     for name in FIELDS:
         np.testing.assert_array_equal(cat(parts, name), getattr(whole, name), err_msg=name)
     np.testing.assert_array_equal(parts[-1].maps[199]["G"], whole.maps[199]["G"])
+    feat.reset()
+    edges = [0, 30, 37, 120, 200]  # shorter, then longer chunks than the kept buffer
+    parts = [feat.process(frames[a:b], maps=[199]) for a, b in zip(edges, edges[1:])]
+    for name in FIELDS:
+        np.testing.assert_array_equal(cat(parts, name), getattr(whole, name), err_msg=name)
+    np.testing.assert_array_equal(parts[-1].maps[199]["ratio"], whole.maps[199]["ratio"])
+
+
+def test_frame_padding_rule():
+    from vibrotrack.kernels._vibration.feature import FRAME_PADDING_BYTES, frame_padding
+
+    assert frame_padding(512 * 512) == FRAME_PADDING_BYTES  # 64 pages
+    assert frame_padding(128 * 256) == FRAME_PADDING_BYTES and frame_padding(1024 * 1024 * 4) > 0
+    assert frame_padding(640 * 480) == 0 and frame_padding(512 * 544) == 0 and frame_padding(4096) == 0
+    for unit in (8, 16, 32, 64):  # whole groups of every layout (lanes x bytes a lane)
+        assert FRAME_PADDING_BYTES % unit == 0
+    assert (FRAME_PADDING_BYTES // 4096) % 2 == 1 and (FRAME_PADDING_BYTES % 4096) // 64 % 2 == 1
 
 
 @pytest.mark.parametrize("vector_bits", [256, 512])
 def test_each_host_layout_gives_the_per_stage_numbers(arch, monkeypatch, vector_bits):
     # the CPU kernel's lanes per thread and compile options follow the host's vector width; both
-    # layouts are checked on every host (64x64 uint8: padded frames, whose padding unit is the lane count)
+    # layouts are checked on every host
     if arch != "cpu":
         pytest.skip("the fused kernel and its layouts are the CPU path")
     from vibrotrack.kernels._vibration import feature
