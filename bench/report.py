@@ -335,7 +335,7 @@ def render_markdown(run_doc, plots=(), rel_to=None, heading="#"):
         out += _suite_sections(sub, h + "#", {Path(p).stem: Path(p) for p in plots}, rel_to)
     else:
         for host, sub in groups:
-            out += [f"{h}# Host: {host.get('cpu_model')}", "", f"- host: {describe_host(host)}"]
+            out += [f"{h}# Host: {host_title(host)}", "", f"- host: {describe_host(host)}"]
             out += _backends_line(sub) + [""]
             out += _suite_sections(sub, h + "##", {}, rel_to)
     return "\n".join(out).rstrip() + "\n"
@@ -426,6 +426,15 @@ def _fingerprint_table(host):
     return markdown_table(rows, ["", "this host"])
 
 
+def host_title(host):
+    """``"CPU model (family F model M), N cores"``: hosts of one model name (several AMD EPYC
+    generations) told apart by their CPUID family and model."""
+    ident = ""
+    if host.get("cpu_family") and host.get("model"):
+        ident = f" (family {host['cpu_family']} model {host['model']})"
+    return f"{host.get('cpu_model')}{ident}, {host.get('cores')} cores"
+
+
 def render_performance_page(run_doc, source=None, rel_to=None):
     """``docs/performance.md``: per host, its fingerprint and per suite ours against the references
     timed in the same process, with the ratio to the fastest of them.
@@ -454,7 +463,7 @@ def render_performance_page(run_doc, source=None, rel_to=None):
         out += ["Failures in that run: " + "; ".join(f"{e['arch']}/{e['suite'] or 'all'}: {e['error'][:160]}"
                                                      for e in run_doc["errors"]), ""]
     for host, sub in split_by_host(run_doc):
-        out += [f"## Host: {host.get('cpu_model')}, {host.get('cores')} cores", "", _fingerprint_table(host), ""]
+        out += [f"## Host: {host_title(host)}", "", _fingerprint_table(host), ""]
         out += _backends_line(sub) + [""]
         rows_all = flat_records(sub)
         # each suite's records against the limits measured in its own run: merged runs of one host

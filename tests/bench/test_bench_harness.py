@@ -309,6 +309,14 @@ def test_merge_runs_keeps_machines_apart(quick_run):
         assert report.suite_table(sub, "iir") in section
 
 
+def test_hosts_of_one_model_name_have_their_own_titles():
+    zen3 = {"cpu_model": "AMD EPYC", "cpu_family": "25", "model": "1", "cores": 2}
+    zen1 = {**zen3, "cpu_family": "23"}
+    assert report.host_title(zen3) == "AMD EPYC (family 25 model 1), 2 cores"
+    assert report.host_title(zen1) != report.host_title(zen3)
+    assert report.host_title({"cpu_model": "Test CPU", "cores": 4}) == "Test CPU, 4 cores"
+
+
 @pytest.mark.parametrize("argv, words", [
     (["bench", "nosuch", "--quick"], "no suite 'nosuch'"),
     (["bench", "iir", "--arch", "cpu,warp"], "unknown arch"),
