@@ -376,14 +376,22 @@ def vector_codegen():
     3.4x faster. The setting is read when a kernel compiles, so it is switched only around
     launches of kernels written for it (CPU only: they avoid vector casts from integer types,
     which crash that code path in 1.7.4).
+
+    Taichi's advanced optimisation (its whole-kernel CSE and constant folding) is off too: LLVM's
+    own passes make up for it. Measured on a 2-core AMD EPYC family 23 (Zen 1): the one-launch
+    kernel compiled in 5.8-7.4 s instead of 25-37 s (320x240 gray to 640x480 RGB), the surfaces
+    bit-identical in every configuration tried (gray and RGB, uint8 and float32, both paths), and
+    640x480 frames matched as fast or faster (gray uint8 5.3-7.4 against 6.7-6.9 ms, RGB 11.8-13.8
+    against 15.1-15.3, float32 5.5-6.6 against 7.0-7.3; two processes of each, 60 calls).
     """
     cfg = ti.lang.impl.current_cfg()
-    old = cfg.real_matrix_scalarize
+    old = cfg.real_matrix_scalarize, cfg.advanced_optimization
     cfg.real_matrix_scalarize = False
+    cfg.advanced_optimization = False
     try:
         yield
     finally:
-        cfg.real_matrix_scalarize = old
+        cfg.real_matrix_scalarize, cfg.advanced_optimization = old
 
 
 def fft(x, inverse=False, lanes=LANES):

@@ -70,8 +70,8 @@ def _int_k(dtype, nf):
 #:   of 25 alternating calls; 256x256 in 1024-frame chunks: 13,133 vs 13,173); before the
 #:   pipelining it cost ~7 %.
 #:
-#: The correlation kernels keep both passes: without the CFG pass they compile no faster and run up
-#: to 2.2x slower.
+#: The correlation kernels keep the CFG pass (without it they compile no faster and run up to 2.2x
+#: slower) and turn the advanced optimisation off too (see ``vector_codegen`` in ``_correlation.fft``).
 #:
 #: Both compile without fast math (:data:`~.core.EXACT_MATH`), like the per-stage kernels, so that
 #: their numbers are the per-stage kernels' on every host and any chunking.
