@@ -158,8 +158,8 @@ def roofline_work(record):
     """Bytes and operations per pixel-frame of a ``VibrationFeature`` record (see :mod:`vibrotrack.bench.roofline`).
 
     Bytes: the frame's pixel is read once by the kernel (the input type's size); ``process`` first
-    copies the chunk (read and write: twice more, each time) where the frame's pixels do not fill
-    whole groups of lanes (the last group padded) and where the frame's size asks for padded rows
+    copies the chunk once (read and write: twice more) where the frame's pixels do not fill whole
+    groups of lanes (the last group padded) or the frame's size asks for padded rows
     (:func:`~vibrotrack.kernels._vibration.feature.frame_padding`: 512x512 uint8 and every multiple
     of 32 KiB); and every call reads and writes the whole per-pixel state once (:func:`state_bytes`,
     twice, over the ``chunk_frames`` frames of the call). Only the Taichi records have a roofline
@@ -173,9 +173,9 @@ def roofline_work(record):
 
     L = fused_layout()[0]
     groups = -(-record["pixels"] // L)
-    copies = int(record["pixels"] % L != 0) + int(frame_padding(groups * L * itemsize) != 0)
+    copied = record["pixels"] % L != 0 or frame_padding(groups * L * itemsize) != 0
     state = state_bytes(itemsize, p["sections"], p["n0"], p["nf"])
-    nbytes = itemsize * (1 + 2 * copies) + 2 * state / p["chunk_frames"]
+    nbytes = itemsize * (3 if copied else 1) + 2 * state / p["chunk_frames"]
     ops = feature_ops(p["sections"], p["n0"], p["nf"], _int_k(np.dtype(p.get("dtype", "uint8")), p["nf"]))
     return {"unit": "pixel-frame", "units_per_item": record["pixels"], "bytes": nbytes, "ops": ops}
 

@@ -211,7 +211,7 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
     WF, store_f = packing(ti.f32)  # float32 rows
 
     @ti.kernel
-    def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G)
+    def feature(frames: ti.types.ndarray(dtype=VX, ndim=2),  # (T, G' >= G): padding groups unread
                 coef: ti.types.ndarray(dtype=ti.f32, ndim=2),  # (NS, 5)
                 # the state, read as rows of lanes:
                 zi: ti.types.ndarray(dtype=VF, ndim=2),  # (G, 2 NS)
@@ -355,7 +355,6 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
                         hg = vmax(getr(bg, j + 1), hg)
                         lo_g = vmin(getr(bg, n0 + j + 1), lo_g)
                     ga = hg - lo_g
-                    sk = ti.Vector.zero(ti.f32, L)
                     if ti.static(INT_K):
                         ia_x = hx - lo_x
                         sKi = sKi + ti.cast(ia_x, ti.i32) - ti.cast(getr(bk, jf), ti.i32)
@@ -514,19 +513,22 @@ class VibrationFeature(FeatureStream):
         """The chunk ``(T, H, W)`` as the kernel reads it, ``(T, G', L)`` pixel groups, ``G' >= G``:
         a view where the frames need no padding (:func:`frame_padding`) and fill whole groups, else
         a copy into a buffer kept for the next chunk whose padding groups the kernel never reads."""
-        fr = core.to_groups(frames, L)  # a view unless the last group needs padding lanes
-        T, G, _ = fr.shape
-        unit = L * fr.dtype.itemsize
+        T = frames.shape[0]
+        P = frames.shape[1] * frames.shape[2]
+        G = core.n_groups(P, L)
+        unit = L * frames.dtype.itemsize
         pad = frame_padding(G * unit)
         if pad == 0:
-            return fr
+            return core.to_groups(frames, L)  # a view unless the last group needs padding lanes
         Gp = G + pad // unit
         buf = self._state.get("padded")
-        if buf is None or buf.shape[0] < T or buf.shape[1:] != (Gp, L) or buf.dtype != fr.dtype:
-            buf = self._state["padded"] = np.empty((T, Gp, L), fr.dtype)
-        out = buf[:T]
-        out[:, :G] = fr
-        return out
+        if buf is None or buf.shape[0] < T or buf.shape[1:] != (Gp, L) or buf.dtype != frames.dtype:
+            buf = self._state["padded"] = np.empty((T, Gp, L), frames.dtype)
+        flat = buf[:T].reshape(T, Gp * L)  # one copy, the last group's padding lanes included
+        flat[:, :P] = frames.reshape(T, P)
+        if P < G * L:
+            flat[:, P:G * L] = flat[:, P - 1:P]  # the last group's padding lanes repeat the last pixel, as to_groups
+        return buf[:T]
 
     def _process_staged(self, frames, maps):
         """Non-CPU archs: the per-stage kernels chained, state carried, reductions by NumPy.

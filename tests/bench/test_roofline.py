@@ -67,8 +67,8 @@ def test_vibration_declaration():
     assert odd["bytes"] == pytest.approx(3 + 2 * state / 64)
     vga = vibration.roofline_work(_record(items=64, size="640x480", pixels=640 * 480))  # read in place
     assert vga["bytes"] == pytest.approx(1 + 2 * state / 64)
-    both = vibration.roofline_work(_record(items=64, size="32767x1", pixels=32767))  # both copies
-    assert both["bytes"] == pytest.approx(5 + 2 * state / 64)
+    both = vibration.roofline_work(_record(items=64, size="32767x1", pixels=32767))  # both paddings, one copy
+    assert both["bytes"] == pytest.approx(3 + 2 * state / 64)
     longer = vibration.roofline_work(_record(items=256))
     assert longer["bytes"] < w["bytes"] and longer["ops"] == w["ops"]
     assert vibration.roofline_work(_record(kernel="WholeArrayFeature")) is None

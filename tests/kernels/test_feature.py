@@ -198,11 +198,12 @@ def test_bad_input_is_a_clear_error(arch):
         kernels.VibrationFeature(SOS2, (6,), 18, 72, 30, 0.5)
 
 
-@pytest.mark.parametrize("H, W, padded", [(64, 64, False), (128, 256, True)])
+@pytest.mark.parametrize("H, W, padded", [(64, 64, False), (128, 256, True), (151, 217, True)])
 def test_frames_of_4_and_32_kib_multiples_and_chunked(arch, H, W, padded):
     # 64x64 uint8 is one 4 KiB page a frame: the CPU kernel reads the chunk in place; 128x256 is 8
     # pages, whose reads of one group from frame after frame would share a few TLB sets: the
-    # chunk is copied into padded rows (kept for the next chunks, longer or shorter)
+    # chunk is copied into padded rows (kept for the next chunks, longer or shorter); 151x217 is
+    # 32,767 pixels, whose last group is padded too, in the same copy
     frames = scene(T=200, H=H, W=W, freqs=((F0, (20, 40, 10, 30)),))
     feat = kernels.VibrationFeature(SOS2, (H, W), 18, 72, 30, 0.5, settle=30)
     whole = feat.process(frames, maps=[199])
