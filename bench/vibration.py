@@ -3,8 +3,8 @@
 Parameters as in the paper's fan experiment: uint8 frames, fs 2000, f0 110, half-width 10, Butterworth
 band-pass with 2 sections, n0 18, nf 72. Each call feeds one chunk to a ``VibrationFeature`` that has
 already seen the stream's first chunk (steady streaming, compilation excluded and reported apart).
-Two references are timed in the same process on the same frames (fewer frames at big sizes: they are
-slow):
+Two references are timed in the same process on the same frames (at big sizes on a strip of them,
+:func:`peer_shape`: they are slow):
 
 * ``scipy``: the streaming twin ``vibrotrack.kernels.reference.VibrationFeature`` (float64 filter and
   means, what the tests compare the kernel with);
@@ -228,8 +228,26 @@ def _time_ours(sizes, quick):
     return out
 
 
+def peer_shape(n, T, quick):
+    """``(frames, rows)`` of the references' timed calls at ``n`` x ``n``: chunks of ``T`` frames, as
+    ours, of the whole frame where that holds at most the pixel-frame budget (2^21, quick 2^19),
+    else of a strip of ``rows`` rows through the frame's centre (all ``n`` columns) that holds it.
+
+    Their work is linear in the pixels (every step is a pixel-wise filter along time or a per-frame
+    sum), so a strip's frames/s times ``rows / n`` is the whole frame's, and the strip's smaller
+    working set can only favour the reference. Shorter chunks of whole frames would not: each call
+    pays the windows' histories (``n0 - 1`` and ``nf - 1`` frames, concatenated before the chunk);
+    at 512x512 on an AMD EPYC family 23, ``WholeArrayFeature`` ran 1.75 frames/s in whole 8-frame
+    chunks and 5.85 in 256-frame chunks of a 16-row strip.
+    """
+    budget = 2**19 if quick else 2**21
+    rows = n if n * n * T <= budget else int(max(1, budget // (T * n)))
+    return T, rows
+
+
 def _bench_one(n, quick, ours=None):
-    """Records of size ``n``: ours (timed here unless ``ours`` is given) and the references."""
+    """Records of size ``n``: ours (timed here unless ``ours`` is given) and the references, timed on
+    :func:`peer_shape`'s chunks and counted in whole ``n`` x ``n`` frames."""
     from vibrotrack.kernels import reference as ref
 
     sos = _sos()
@@ -238,14 +256,16 @@ def _bench_one(n, quick, ours=None):
     # ours first, then its state (2.4 GB at 2048x2048) is freed before the references make theirs
     out = [ours if ours is not None else _time_ours([n], quick)[n]]
     if references_wanted():
-        Tr = int(max(2, min(T, (2**19 if quick else 2**21) // (n * n))))
-        rchunk = _frames(n, Tr)  # the first Tr frames of the stream above (the same generator)
+        Tr, rows = peer_shape(n, T, quick)
+        top = max(0, n // 2 - rows // 2)  # the strip through the vibrating patch
+        rchunk = np.ascontiguousarray(_frames(n, Tr)[:, top:top + rows])  # of the stream above
         for impl, source in (("scipy", ref.VibrationFeature), ("scipy-f32", WholeArrayFeature)):
-            peer = source(sos, (n, n), N0, NF, 30, 0.5) if impl == "scipy" else source(sos, N0, NF, 30, 0.5)
+            peer = source(sos, (rows, n), N0, NF, 30, 0.5) if impl == "scipy" else source(sos, N0, NF, 30, 0.5)
             peer.process(rchunk)
             rt = time_call(lambda: peer.process(rchunk), repeats=5, warmup=0 if n >= 1024 else 1, sync=False)
-            out.append(record("vibration", "VibrationFeature", impl, f"{n}x{n}", rt, Tr, "frames/s",
-                              params={**params, "chunk_frames": Tr}, pixels=n * n, source=source))
+            out.append(record("vibration", "VibrationFeature", impl, f"{n}x{n}", rt, Tr * rows / n, "frames/s",
+                              params={**params, "chunk_frames": Tr, "strip_rows": rows}, pixels=n * n,
+                              source=source))
     return out
 
 

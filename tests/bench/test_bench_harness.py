@@ -394,3 +394,37 @@ def test_vibration_peer_computes_the_feature_of_the_twin():
         np.testing.assert_array_equal(box[v], np.stack([want.x0, want.y0, want.x1, want.y1], axis=1)[v])
         detected += int(want.count[v].sum())
     assert detected > 0
+
+
+def test_vibration_peer_shape_keeps_the_chunk_and_the_budget():
+    """The references get ours' chunk length at every size, of the whole frame while it fits the
+    pixel-frame budget and of a centred strip of whole rows beyond it; the record counts whole
+    frames (strip frames times rows / n)."""
+    from vibrotrack.bench import vibration
+
+    for quick, budget in ((False, 2**21), (True, 2**19)):
+        for n in (48, 64, 128, 256, 512, 1024, 2048):
+            T = vibration._chunk_frames(n, quick)
+            frames, rows = vibration.peer_shape(n, T, quick)
+            assert frames == T and 1 <= rows <= n
+            assert rows == n if n * n * T <= budget else frames * rows * n <= budget < frames * (rows + 1) * n
+    assert vibration.peer_shape(512, 256, False) == (256, 16)
+    assert vibration.peer_shape(2048, 256, False) == (256, 4)
+
+
+def test_vibration_peer_on_a_strip_computes_the_strip_of_the_whole_frame():
+    """What the strip's frames/s is scaled from: the peer's maps are pixel-wise, so a strip of rows
+    gives the same K and G as those rows of the whole frame."""
+    from vibrotrack.bench import vibration
+
+    sos = vibration._sos()
+    frames = vibration._frames(48, 200)
+    strip = np.ascontiguousarray(frames[:, 20:28])
+    whole = vibration.WholeArrayFeature(sos, vibration.N0, vibration.NF, 30, 0.5)
+    part = vibration.WholeArrayFeature(sos, vibration.N0, vibration.NF, 30, 0.5)
+    for a, b in ((0, 90), (90, 200)):
+        K, G = whole.process(frames[a:b])[:2]
+        k, g = part.process(strip[a:b])[:2]
+        np.testing.assert_allclose(k, K[:, 20:28], rtol=1e-6, atol=1e-5)
+        np.testing.assert_allclose(g, G[:, 20:28], rtol=1e-6, atol=1e-5)
+        assert (G[:, 20:28] > 0).any()
