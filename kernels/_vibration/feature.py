@@ -185,25 +185,23 @@ def _feature_kernel(NS, L, in_dtype, n0, nf):
         per = 64 // nbits  # lanes per word
         words = L // per
 
-        @ti.func
-        def bits(lane):  # a float32 lane's bits; an integer lane as it is
-            return ti.bit_cast(lane, ti.u32) if ti.static(DT == ti.f32) else lane
-
-        @ti.func
-        def pack(v):
-            out = ti.Vector.zero(ti.u64, words)
-            for w in ti.static(range(words)):
-                word = ti.u64(0)
-                for q in ti.static(range(per)):
-                    word |= ti.cast(bits(v[w * per + q]), ti.u64) << ti.static(nbits * q)
-                out[w] = word
-            return out
-
+        # One function, each lane's bits taken under a static if: Taichi 1.7.4 parses a function's
+        # source again at every call it inlines, in every process that loads the kernel (from the
+        # offline cache too). Helpers per lane and per row made 126 of the kernel's 270 inlined
+        # calls; the LLVM IR is the same either way.
         @ti.func
         def store(word: ti.template(), base, v):
-            p = pack(v)
+            packed = ti.Vector.zero(ti.u64, words)  # every word first, then the stores
             for w in ti.static(range(words)):
-                word[base + w] = p[w]
+                acc = ti.u64(0)
+                for q in ti.static(range(per)):
+                    if ti.static(DT == ti.f32):  # a float32 lane's bits
+                        acc |= ti.cast(ti.bit_cast(v[w * per + q], ti.u32), ti.u64) << ti.static(nbits * q)
+                    else:  # an integer lane as it is
+                        acc |= ti.cast(v[w * per + q], ti.u64) << ti.static(nbits * q)
+                packed[w] = acc
+            for w in ti.static(range(words)):
+                word[base + w] = packed[w]
 
         return words, store
 
