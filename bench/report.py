@@ -111,7 +111,8 @@ def _num(x, digits=3):
 
 def _ratio(x):
     """A speed ratio with 3 significant digits: 0.0535×, 1.86×, 413×."""
-    return f"{x:.3g}×" if x < 1000 else f"{x:,.0f}×"
+    text = f"{x:.3g}"
+    return f"{x:,.0f}×" if x >= 1 and "e" in text else f"{text}×"  # 999.7 is "1e+03" in 3 digits
 
 
 def _ms(seconds):
@@ -348,11 +349,32 @@ def _footnotes(run_doc):
              "from the timed runs. References run on the host CPU inside each backend's process; each "
              "backend's ratio is against the references timed beside it, the fastest first (the ratio to "
              "quote: a streaming twin and the fastest plain NumPy/SciPy/OpenCV formulation are both timed)."]
+    def short_chunks(rows):  # of one host: references are matched within a host's records
+        dkeys = telling_keys(rows)
+        return any(shorter_reference_chunk(r, best) for r in rows if not is_reference(r["impl"])
+                   for best in [fastest_reference(r, rows, dkeys)] if best is not None)
+
+    if any(short_chunks(flat_records(sub)) for _, sub in split_by_host(run_doc)):
+        notes.append("‡ some references ran shorter chunks than ours (a smaller chunk_frames; marked ‡ with "
+                     "their frames per call in the tables of ratios) and paid their windows' history on each "
+                     "call: those ratios overstate ours. The vibration suite's references run ours' chunk "
+                     "length, on a strip of the frame where needed, since commit 8fa8c14.")
     stand_ins = sorted({r["kernel"] for r in rows if is_stand_in(r)})
     if stand_ins:
         notes.append("† the public name pointed at its NumPy/SciPy twin in this run (no Taichi kernel behind it): "
                      f"{', '.join(stand_ins)}; its ratio is twin against twin.")
     return notes
+
+
+def shorter_reference_chunk(r, ref):
+    """Frames per call of reference record ``ref`` where it ran shorter chunks than ours' ``r``
+    (``chunk_frames`` in both records' params), else None. A streaming reference pays its windows'
+    history on every call, so a ratio against shorter chunks overstates ours (the vibration suite
+    before its references ran ours' chunk length)."""
+    mine, theirs = r.get("params", {}).get("chunk_frames"), ref.get("params", {}).get("chunk_frames")
+    if isinstance(mine, (int, float)) and isinstance(theirs, (int, float)) and theirs < mine:
+        return theirs
+    return None
 
 
 def fastest_reference(r, rows, dkeys):
@@ -375,10 +397,12 @@ def _peer_table(rows, run_doc):
         refs = _references_for(r, rows, dkeys)
         best = fastest_reference(r, rows, dkeys)
         extra = ", ".join(f"{k}={json.loads(v)}" for k, v in telling_params(r, dkeys))
+        short = shorter_reference_chunk(r, best) if best is not None else None
         table.append([r["kernel"] + (f" ({extra})" if extra else ""), r["size"], r["arch"], impl_label(r),
                       f"{_num(r['throughput'])} {r['unit']}",
                       "; ".join(f"{q['impl']}: {_num(q['throughput'])}" for q in refs) or "–",
                       f"{_ratio(r['throughput'] / best['throughput'])} {best['impl']}"
+                      + (f" ‡ ({_num(short)}-frame chunks)" if short else "")
                       if best is not None and r["throughput"] else "–"])
     return markdown_table(table, ["kernel", "size", "backend", "impl", "throughput", "references (same process)",
                                   "ours / fastest reference"])

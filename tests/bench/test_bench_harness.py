@@ -428,3 +428,17 @@ def test_vibration_peer_on_a_strip_computes_the_strip_of_the_whole_frame():
         np.testing.assert_allclose(k, K[:, 20:28], rtol=1e-6, atol=1e-5)
         np.testing.assert_allclose(g, G[:, 20:28], rtol=1e-6, atol=1e-5)
         assert (G[:, 20:28] > 0).any()
+
+
+def test_a_reference_of_shorter_chunks_is_flagged_and_ratios_round_cleanly():
+    timing = {"median_s": 1.0, "iqr_s": 0.0, "q1_s": 1.0, "q3_s": 1.0, "runs_s": [1.0] * 5}
+    ours = records.record("vibration", "VibrationFeature", "taichi", "512x512", timing, 256, "frames/s",
+                          params={"chunk_frames": 256})
+    short = records.record("vibration", "VibrationFeature", "scipy-f32", "512x512", timing, 8, "frames/s",
+                           params={"chunk_frames": 8})
+    strip = records.record("vibration", "VibrationFeature", "scipy-f32", "512x512", timing, 8, "frames/s",
+                           params={"chunk_frames": 256, "strip_rows": 16})
+    assert report.shorter_reference_chunk(ours, short) == 8
+    assert report.shorter_reference_chunk(ours, strip) is None
+    assert report.shorter_reference_chunk(ours, {"params": {}}) is None
+    assert [report._ratio(x) for x in (0.0535, 413, 999.7, 12345)] == ["0.0535×", "413×", "1,000×", "12,345×"]
