@@ -131,45 +131,69 @@ def panel_grid(maps, path, fps=None, theta2=None, title=None):
     vmax = max(kmax, gmax)
     imax = max(float(np.max(maps[f]["I"])) for f in frames)
     limits = {"I": (0, 255 if imax <= 255 else imax), "K": (0, vmax), "G": (0, vmax), "ratio": (0, 1.2), "V": (0, 1)}
-    draw = _panel_rows if lay["square_ish"] else _panel_blocks
-    fig = draw(plt, maps, frames, lay, limits, fps)
-    if title:
-        fig.suptitle(title)
+    if lay["square_ish"]:
+        fig = _panel_rows(plt, maps, frames, lay, limits, fps, title=title)
+    else:
+        fig = _panel_blocks(plt, maps, frames, lay, limits, fps)
+        if title:
+            fig.suptitle(title)
     fig.savefig(path, dpi=110, pil_kwargs=_PNG)
     plt.close(fig)
     return path
 
 
-def _panel_rows(plt, maps, frames, lay, limits, fps):
+#: Margins of :func:`_panel_rows`, inches: left of the rows (their labels), right of them (the colour
+#: bar, its gap and its tick labels), above (the frames' times; the title), below, between rows.
+_ROWS_MARGINS = {"left": 0.45, "right": 0.72, "top": 0.32, "title": 0.3, "bottom": 0.1, "gap": 0.12}
+
+
+def _panel_rows(plt, maps, frames, lay, limits, fps, title=None):
     """The paper's grid: one row per map, its frames side by side in one image (frames at the top).
 
     Each row is a single image of the frames with white gaps between them and a frame drawn around
-    each, which looks like a row of panels and lays out in a fraction of the time.
+    each, which looks like a row of panels. The axes are placed by hand, in inches from the
+    figure's width: a layout engine measuring every label took half of the figure's time (0.5 of
+    1.0 s at 192 x 192 on a 2-core AMD EPYC family 23).
     """
     from matplotlib.patches import Rectangle
 
     H, W = np.shape(maps[frames[0]]["I"])[:2]
     gap = max(1, round(0.06 * W))
     step = W + gap
-    fig, axes = plt.subplots(len(_PANELS), 1, figsize=lay["figsize"], squeeze=False, layout="constrained")
+    m = _ROWS_MARGINS
+    n = len(_PANELS)
+    top = m["top"] + (m["title"] if title else 0.0)
+    aspect = (len(frames) * step - gap) / H  # of a row image, pixels square
+    row_w = lay["figsize"][0] - m["left"] - m["right"]
+    # as wide as the layout's figure, or shorter where the rows would not fit the page's height
+    row_h = min(row_w / aspect, (_PAGE[1] - top - m["bottom"] - (n - 1) * m["gap"]) / n)
+    row_w = row_h * aspect
+    fig_w = m["left"] + row_w + m["right"]
+    fig_h = top + n * row_h + (n - 1) * m["gap"] + m["bottom"]
+    fig = plt.figure(figsize=(fig_w, fig_h))
     for i, (label, key, cmap) in enumerate(_PANELS):
-        ax = axes[i, 0]
+        y0 = fig_h - top - (i + 1) * row_h - i * m["gap"]
+        ax = fig.add_axes((m["left"] / fig_w, y0 / fig_h, row_w / fig_w, row_h / fig_h))
         row = np.full((H, len(frames) * step - gap), np.nan, dtype=np.float32)  # NaN: the white gaps
         for j, f in enumerate(frames):
             row[:, j * step:j * step + W] = maps[f][key]
         lo, hi = limits[key]
         im = ax.imshow(row, cmap=plt.get_cmap(cmap).with_extremes(bad="white"), interpolation="nearest",
-                       vmin=lo, vmax=hi)
+                       vmin=lo, vmax=hi, aspect="auto")
         ax.set_frame_on(False)
         for j in range(len(frames)):
             ax.add_patch(Rectangle((j * step - 0.5, -0.5), W, H, fill=False, lw=0.8, ec="black"))
         ax.set_yticks([])
         ax.set_ylabel(label)
-        top = i == 0
-        ax.set_xticks([j * step + (W - 1) / 2 for j in range(len(frames))] if top else [],
-                      [frame_label(f, fps) for f in frames] if top else [])
-        ax.tick_params(axis="x", top=top, labeltop=top, bottom=False, labelbottom=False, length=0, labelsize=9)
-        fig.colorbar(im, ax=ax, shrink=0.9, pad=0.01)
+        first = i == 0
+        ax.set_xticks([j * step + (W - 1) / 2 for j in range(len(frames))] if first else [],
+                      [frame_label(f, fps) for f in frames] if first else [])
+        ax.tick_params(axis="x", top=first, labeltop=first, bottom=False, labelbottom=False, length=0, labelsize=9)
+        cax = fig.add_axes(((m["left"] + row_w + 0.08) / fig_w, (y0 + 0.05 * row_h) / fig_h, 0.13 / fig_w,
+                            0.9 * row_h / fig_h))
+        fig.colorbar(im, cax=cax)
+    if title:
+        fig.suptitle(title, y=1 - 0.06 / fig_h, va="top")
     return fig
 
 

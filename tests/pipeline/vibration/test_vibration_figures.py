@@ -44,6 +44,21 @@ def test_wide_and_tall_maps_fill_the_figure(tmp_path):
         assert ink > 0.4, (W, H, ink)
 
 
+@pytest.mark.parametrize("H, W", [(96, 128), (192, 192), (128, 64)])
+def test_paper_grid_rows_fill_the_figure(tmp_path, H, W):
+    """The paper's grid (placed by hand): five rows of five panels, the panels most of the page and
+    the rows as wide as the figure allows."""
+    import matplotlib.pyplot as plt
+
+    img = plt.imread(panel_grid(_maps(H, W), tmp_path / f"maps_{W}x{H}.png", fps=2000.0, title="a title"))
+    rows, cols = img.shape[:2]
+    ink = img[..., :3].min(axis=2) < 0.9
+    assert ink.mean() > 0.5, ink.mean()
+    # five rows of panels, each 5 W (plus gaps) wide and H high, so the page's shape follows the frames'
+    assert rows <= 110 * 13 + 2 and 0.7 < (cols / rows) / (5 * 1.06 * W / (5 * H)) < 1.3
+    assert ink[:, : cols // 2].any(axis=0).mean() > 0.8  # the panels (and their gaps) span the left half
+
+
 def test_trajectory_figure_keeps_the_frame_aspect(tmp_path):
     import matplotlib.pyplot as plt
 
