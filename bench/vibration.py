@@ -237,8 +237,9 @@ def peer_shape(n, T, quick):
     sum), so a strip's frames/s times ``rows / n`` is the whole frame's, and the strip's smaller
     working set can only favour the reference. Shorter chunks of whole frames would not: each call
     pays the windows' histories (``n0 - 1`` and ``nf - 1`` frames, concatenated before the chunk);
-    at 512x512 on an AMD EPYC family 23, ``WholeArrayFeature`` ran 1.75 frames/s in whole 8-frame
-    chunks and 5.85 in 256-frame chunks of a 16-row strip.
+    at 512x512 on an AMD EPYC family 23, ``WholeArrayFeature`` ran 3.3 frames/s in whole 8-frame
+    chunks (as the suite timed it before), 5.1 in 256-frame chunks of a 64-row strip and 12.6 of a
+    16-row strip, whose arrays stay in cache (medians of 7 calls, each configuration alone).
     """
     budget = 2**19 if quick else 2**21
     rows = n if n * n * T <= budget else int(max(1, budget // (T * n)))
