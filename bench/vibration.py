@@ -159,9 +159,9 @@ def roofline_work(record):
 
     Bytes: the frame's pixel is read once by the kernel (the input type's size); ``process`` first
     copies the chunk once (read and write: twice more) where the frame's pixels do not fill whole
-    groups of lanes (the last group padded) or the frame's size asks for padded rows
-    (:func:`~vibrotrack.kernels._vibration.feature.frame_padding`: 512x512 uint8 and every multiple
-    of 32 KiB); and every call reads and writes the whole per-pixel state once (:func:`state_bytes`,
+    groups of lanes (the last group padded) or the frame's size asks for padded rows (512x512 uint8
+    and every multiple of 32 KiB: :func:`~vibrotrack.kernels._vibration.feature.chunk_is_copied`);
+    and every call reads and writes the whole per-pixel state once (:func:`state_bytes`,
     twice, over the ``chunk_frames`` frames of the call). Only the Taichi records have a roofline
     (the references' own layouts differ).
     """
@@ -169,11 +169,9 @@ def roofline_work(record):
         return None
     p = record["params"]
     itemsize = np.dtype(p.get("dtype", "uint8")).itemsize
-    from vibrotrack.kernels._vibration.feature import _int_k, frame_padding, fused_layout
+    from vibrotrack.kernels._vibration.feature import _int_k, chunk_is_copied, fused_layout
 
-    L = fused_layout()[0]
-    groups = -(-record["pixels"] // L)
-    copied = record["pixels"] % L != 0 or frame_padding(groups * L * itemsize) != 0
+    copied = chunk_is_copied(record["pixels"], fused_layout()[0], itemsize)
     state = state_bytes(itemsize, p["sections"], p["n0"], p["nf"])
     nbytes = itemsize * (3 if copied else 1) + 2 * state / p["chunk_frames"]
     ops = feature_ops(p["sections"], p["n0"], p["nf"], _int_k(np.dtype(p.get("dtype", "uint8")), p["nf"]))

@@ -62,12 +62,21 @@ def n_groups(n_pixels, L):
     return -(-n_pixels // L)
 
 
-def to_groups(frames, L):
-    """``(T, H, W)`` -> ``(T, G, L)`` C-contiguous, the last group padded with the last pixel."""
+def to_groups(frames, L, out=None):
+    """``(T, H, W)`` -> ``(T, G, L)`` C-contiguous, the last group padded with the last pixel.
+
+    ``out``: a C-contiguous ``(T, G' >= G, L)`` array of the frames' dtype to write into (groups
+    past ``G`` left as they are), returned; without it, a view of ``frames`` where the pixels fill
+    whole groups, else a copy."""
     T = frames.shape[0]
     flat = frames.reshape(T, -1)
     P = flat.shape[1]
     G = n_groups(P, L)
+    if out is not None:
+        dst = out.reshape(T, -1)  # a view: out is C-contiguous
+        dst[:, :P] = flat
+        dst[:, P:G * L] = flat[:, -1:]
+        return out
     if G * L != P:
         flat = np.concatenate([flat, np.repeat(flat[:, -1:], G * L - P, axis=1)], axis=1)
     return np.ascontiguousarray(flat).reshape(T, G, L)

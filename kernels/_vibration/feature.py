@@ -109,6 +109,15 @@ def frame_padding(frame_bytes):
     return FRAME_PADDING_BYTES if frame_bytes % TLB_CONFLICT_BYTES == 0 else 0
 
 
+def chunk_is_copied(n_pixels, L, itemsize):
+    """Whether ``VibrationFeature.process`` copies a chunk of frames of ``n_pixels`` pixels of
+    ``itemsize`` bytes before the fused kernel (``L`` lanes) reads it: where the pixels do not fill
+    whole groups (the last group is padded) or the frames need padded rows (:func:`frame_padding`);
+    either way in one copy."""
+    G = core.n_groups(n_pixels, L)
+    return n_pixels != G * L or frame_padding(G * L * itemsize) != 0
+
+
 @functools.cache
 def _feature_kernel(NS, L, in_dtype, n0, nf):
     """The fused CPU kernel for ``NS`` sections, ``L`` lanes, input dtype and windows ``n0``, ``nf``.
@@ -510,10 +519,10 @@ class VibrationFeature(FeatureStream):
     def _groups(self, frames, L):
         """The chunk ``(T, H, W)`` as the kernel reads it, ``(T, G', L)`` pixel groups, ``G' >= G``:
         a view where the frames need no padding (:func:`frame_padding`) and fill whole groups, else
-        a copy into a buffer kept for the next chunk whose padding groups the kernel never reads."""
+        a copy (:func:`chunk_is_copied`), into a buffer kept for the next chunk where padded rows
+        are needed, whose padding groups the kernel never reads."""
         T = frames.shape[0]
-        P = frames.shape[1] * frames.shape[2]
-        G = core.n_groups(P, L)
+        G = core.n_groups(frames.shape[1] * frames.shape[2], L)
         unit = L * frames.dtype.itemsize
         pad = frame_padding(G * unit)
         if pad == 0:
@@ -522,11 +531,7 @@ class VibrationFeature(FeatureStream):
         buf = self._state.get("padded")
         if buf is None or buf.shape[0] < T or buf.shape[1:] != (Gp, L) or buf.dtype != frames.dtype:
             buf = self._state["padded"] = np.empty((T, Gp, L), frames.dtype)
-        flat = buf[:T].reshape(T, Gp * L)  # one copy, the last group's padding lanes included
-        flat[:, :P] = frames.reshape(T, P)
-        if P < G * L:
-            flat[:, P:G * L] = flat[:, P - 1:P]  # the last group's padding lanes repeat the last pixel, as to_groups
-        return buf[:T]
+        return core.to_groups(frames, L, out=buf[:T])  # one copy, the last group's padding lanes included
 
     def _process_staged(self, frames, maps):
         """Non-CPU archs: the per-stage kernels chained, state carried, reductions by NumPy.

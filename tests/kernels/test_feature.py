@@ -238,6 +238,24 @@ def test_frame_padding_rule():
     assert (FRAME_PADDING_BYTES // 4096) % 2 == 1 and (FRAME_PADDING_BYTES % 4096) // 64 % 2 == 1
 
 
+@pytest.mark.parametrize("H, W, dtype", [(64, 64, np.uint8), (128, 256, np.uint8), (151, 217, np.uint8),
+                                         (151, 217, np.float32), (640, 480, np.uint16), (7, 9, np.float32)])
+def test_chunk_is_copied_says_what_process_does(arch, H, W, dtype):
+    """The roofline's count of the copy (chunk_is_copied) and what the kernel is given agree: a view
+    of the frames, or a copy holding them, the last group's padding lanes the last pixel."""
+    from vibrotrack.kernels._vibration import core
+    from vibrotrack.kernels._vibration.feature import chunk_is_copied, fused_layout
+
+    L = fused_layout()[0]
+    frames = np.arange(3 * H * W, dtype=np.float64).reshape(3, H, W).astype(dtype)
+    feat = kernels.VibrationFeature(SOS2, (H, W), 18, 72, 30, 0.5)
+    feat._state = {}
+    grouped = feat._groups(frames, L)
+    assert np.shares_memory(grouped, frames) != chunk_is_copied(H * W, L, frames.itemsize)
+    G = core.n_groups(H * W, L)
+    np.testing.assert_array_equal(grouped[:, :G], core.to_groups(frames, L))
+
+
 @pytest.mark.parametrize("vector_bits", [256, 512])
 def test_each_host_layout_gives_the_per_stage_numbers(arch, monkeypatch, vector_bits):
     # the CPU kernel's lanes per thread and compile options follow the host's vector width; both
