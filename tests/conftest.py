@@ -18,9 +18,18 @@ modules that compile the same forms name one group, as tests/test_docs.py and th
 tests do). Two workers may contend for Taichi's cache lock as
 they exit (``Lock ...ticache.lock failed``): the tests are not affected, but the binaries that
 worker compiled may then not reach the cache, and a later run compiles them again.
+
+A test marked ``arch_independent`` (a module's ``pytestmark`` or a test's decorator) launches no
+Taichi kernel, allocates no Taichi array and starts no process that could: its outcome cannot depend
+on the arch, so it runs once, in the cpu half, and the other halves skip it. The cpu half checks the
+claim: a marked test that launches a kernel, allocates a Taichi array or starts a process (a
+``subprocess``, a ``multiprocessing`` process: Dask's workers, say), in its body or in the setup of a
+fixture it uses, fails.
 """
 
+import multiprocessing.process
 import os
+import subprocess
 
 import numpy as np
 import pytest
@@ -53,6 +62,15 @@ def _arch_unavailable_reason():
     return f"{ARCH} is not available here{_INSTALL_HINT.get(ARCH, '')}; probe said: {why}"
 
 
+#: Why the halves other than the cpu one skip ``arch_independent`` tests.
+ONCE_REASON = "arch-independent (launches no Taichi kernel, starts no process): runs once, in the cpu half"
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "arch_independent: launches no Taichi kernel and starts no process "
+                                       "(checked in the cpu half); runs in the cpu half only")
+
+
 @pytest.hookimpl(tryfirst=True)  # before pytest-xdist's hook reads the groups
 def pytest_collection_modifyitems(config, items):
     for item in items:
@@ -60,6 +78,10 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
     reason = _arch_unavailable_reason()
     if reason is None:
+        if ARCH != "cpu":
+            for item in items:
+                if item.get_closest_marker("arch_independent") is not None:
+                    item.add_marker(pytest.mark.skip(reason=ONCE_REASON))
         return
     if os.environ.get(REQUIRE_ENV, "").strip() not in ("", "0"):
         raise pytest.UsageError(f"{reason} ({REQUIRE_ENV} is set, so this half must run)")
@@ -73,7 +95,9 @@ def taichi_arch():
     """Initialise the backend once for the whole session, in the main thread."""
     from vibrotrack import kernels
 
-    return kernels.init(ARCH)
+    arch = kernels.init(ARCH)
+    _ArchUse.install()
+    return arch
 
 
 @pytest.fixture
@@ -84,3 +108,75 @@ def arch(taichi_arch):
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+# ------------------------------------------------------------------ the arch_independent check
+class _ArchUse:
+    """What could make a test's outcome depend on the arch: Taichi kernel launches, Taichi array
+    allocations, processes started. ``count`` counts them; ``first`` describes the first since the
+    last :meth:`watch`."""
+
+    count = 0
+    first = None
+    installed = False
+
+    @classmethod
+    def install(cls):
+        """Wrap the counted calls (once per process, after Taichi is initialised)."""
+        if cls.installed:
+            return
+        import taichi.lang.kernel_impl as kernel_impl
+        from taichi.lang import _ndarray
+
+        def counting(owner, name, what):
+            original = getattr(owner, name)
+
+            def wrapper(self, *args, **kwargs):
+                cls.count += 1
+                if cls.first is None:
+                    cls.first = what(self)
+                return original(self, *args, **kwargs)
+
+            setattr(owner, name, wrapper)
+
+        counting(kernel_impl.Kernel, "__call__", lambda k: f"launched the Taichi kernel {k.func.__name__}")
+        counting(_ndarray.Ndarray, "__init__", lambda a: "allocated a Taichi array")
+        counting(subprocess.Popen, "__init__", lambda p: "started a subprocess")
+        counting(multiprocessing.process.BaseProcess, "start", lambda p: "started a process")
+        cls.installed = True
+
+    @classmethod
+    def watch(cls):
+        """Start watching: returns the count to compare with later."""
+        cls.first = None
+        return cls.count
+
+
+#: fixture name -> the first arch-using event of its setup, in this process
+_ARCH_USING_FIXTURES = {}
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_fixture_setup(fixturedef, request):
+    start = _ArchUse.watch()
+    yield
+    if _ArchUse.count > start:
+        _ARCH_USING_FIXTURES.setdefault(fixturedef.argname, _ArchUse.first or "used the arch")
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item):
+    """In the cpu half, fail an ``arch_independent`` test that used the arch after all."""
+    check = ARCH == "cpu" and _ArchUse.installed and item.get_closest_marker("arch_independent") is not None
+    start = _ArchUse.watch()
+    result = yield  # a failure of the test itself propagates from here
+    if not check:
+        return result
+    events = [f"its fixture {name} {_ARCH_USING_FIXTURES[name]}" for name in item.fixturenames
+              if name in _ARCH_USING_FIXTURES]
+    if _ArchUse.count > start:
+        n = _ArchUse.count - start
+        events.append(f"it {_ArchUse.first or 'used the arch'} ({n} such call{'s' * (n != 1)})")
+    if events:
+        pytest.fail(f"marked arch_independent, but {'; '.join(events)}: remove the mark", pytrace=False)
+    return result

@@ -147,6 +147,7 @@ def test_python_example_runs(page, line, body, sequence_dir, monkeypatch):
         exec(code, {"__name__": "__docs__"})
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("argv", _command_lines())
 def test_command_line_example_parses(argv):
     from vibrotrack.pipeline.cli import build_parser
@@ -159,11 +160,13 @@ def test_command_line_example_parses(argv):
         pytest.fail(f"`vibrotrack {shlex.join(argv)}` does not parse (exit {e.code}): {err.getvalue().strip()}")
 
 
+@pytest.mark.arch_independent
 def test_readme_is_a_front_door():
     lines = README.read_text(encoding="utf-8").splitlines()
     assert len(lines) <= MAX_README_LINES, f"README.md has {len(lines)} lines; keep it <= {MAX_README_LINES}"
 
 
+@pytest.mark.arch_independent
 def test_readme_holds_the_command_that_ci_runs():
     ci = (ROOT / ".ci" / "run").read_text(encoding="utf-8").splitlines()
     command = next(ln for ln in reversed(ci) if ln.strip() and not ln.lstrip().startswith("#"))
@@ -185,6 +188,7 @@ def _anchors(page):
             for h in re.findall(r"^#{1,6}\s+(.+?)\s*#*\s*$", text, re.M)}
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
 def test_relative_links_resolve(page):
     broken = []

@@ -4,6 +4,9 @@ from pathlib import Path
 
 import pytest
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 tomllib = pytest.importorskip("tomllib", reason="tomllib needs Python >= 3.11")
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -57,6 +57,7 @@ def quick_run(tmp_path_factory, taichi_arch):
     return run_doc, paths, suites
 
 
+@pytest.mark.arch_independent
 def test_discovers_suites_by_module():
     suites = runner.discover_suites()
     assert {"iir", "window"} <= set(suites)
@@ -261,6 +262,7 @@ def test_parser_does_not_load_the_harness():
     assert out.strip() == "[]"
 
 
+@pytest.mark.arch_independent
 def test_host_fingerprint_from_cpuinfo_and_sysfs(tmp_path):
     cpuinfo = tmp_path / "cpuinfo"
     cpuinfo.write_text("processor\t: 0\nvendor_id\t: GenuineIntel\ncpu family\t: 6\nmodel\t\t: 85\n"
@@ -309,6 +311,7 @@ def test_merge_runs_keeps_machines_apart(quick_run):
         assert report.suite_table(sub, "iir") in section
 
 
+@pytest.mark.arch_independent
 def test_hosts_of_one_model_name_have_their_own_titles():
     zen3 = {"cpu_model": "AMD EPYC", "cpu_family": "25", "model": "1", "cores": 2}
     zen1 = {**zen3, "cpu_family": "23"}
@@ -317,6 +320,7 @@ def test_hosts_of_one_model_name_have_their_own_titles():
     assert report.host_title({"cpu_model": "Test CPU", "cores": 4}) == "Test CPU, 4 cores"
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("argv, words", [
     (["bench", "nosuch", "--quick"], "no suite 'nosuch'"),
     (["bench", "iir", "--arch", "cpu,warp"], "unknown arch"),
@@ -331,6 +335,7 @@ def test_cli_errors_are_one_line(argv, words, capsys):
     assert len(err) == 1 and err[0].startswith("vibrotrack bench: error:") and words in err[0], err
 
 
+@pytest.mark.arch_independent
 def test_parse_sizes():
     got = runner.parse_sizes(["64,128", "iir=640x480,8"], ["iir", "window"])
     assert got == {"iir": ["640x480", 8], "window": [64, 128]}
@@ -349,6 +354,7 @@ def test_backend_that_does_not_start_is_reported_not_fatal(tmp_path):
     assert os.path.getsize(paths["markdown"]) > 0
 
 
+@pytest.mark.arch_independent
 def test_correlation_figure(tmp_path):
     """The correlation suite draws its own figure (speed relative to OpenCV), which the harness
     uses instead of its generic plot."""
@@ -368,6 +374,7 @@ def test_correlation_figure(tmp_path):
     assert Path(path).stat().st_size > 10_000
 
 
+@pytest.mark.arch_independent
 def test_vibration_peer_computes_the_feature_of_the_twin():
     """The whole-array float32 peer times the same work as the streaming twin: same K and G maps,
     and the same detections once the twin's warm-up is over, across chunks."""
@@ -396,6 +403,7 @@ def test_vibration_peer_computes_the_feature_of_the_twin():
     assert detected > 0
 
 
+@pytest.mark.arch_independent
 def test_vibration_peer_shape_keeps_the_chunk_and_the_budget():
     """The references get ours' chunk length at every size, of the whole frame while it fits the
     pixel-frame budget and of a centred strip of whole rows beyond it; the record counts whole
@@ -412,6 +420,7 @@ def test_vibration_peer_shape_keeps_the_chunk_and_the_budget():
     assert vibration.peer_shape(2048, 256, False) == (256, 4)
 
 
+@pytest.mark.arch_independent
 def test_vibration_peer_on_a_strip_computes_the_strip_of_the_whole_frame():
     """What the strip's frames/s is scaled from: the peer's maps are pixel-wise, so a strip of rows
     gives the same K and G as those rows of the whole frame."""
@@ -430,6 +439,7 @@ def test_vibration_peer_on_a_strip_computes_the_strip_of_the_whole_frame():
         assert (G[:, 20:28] > 0).any()
 
 
+@pytest.mark.arch_independent
 def test_a_reference_of_shorter_chunks_is_flagged_and_ratios_round_cleanly():
     timing = {"median_s": 1.0, "iqr_s": 0.0, "q1_s": 1.0, "q3_s": 1.0, "runs_s": [1.0] * 5}
     ours = records.record("vibration", "VibrationFeature", "taichi", "512x512", timing, 256, "frames/s",

@@ -27,6 +27,7 @@ def _work(nbytes, ops):
     return lambda r: {"unit": "pixel-frame", "units_per_item": r["pixels"], "bytes": nbytes, "ops": ops}
 
 
+@pytest.mark.arch_independent
 def test_fraction_is_rate_over_the_lower_roof():
     r = _record(median_s=0.2, items=100, pixels=1000)
     rate = 100 * 1000 / 0.2
@@ -41,12 +42,14 @@ def test_fraction_is_rate_over_the_lower_roof():
     assert row["fraction"] == pytest.approx(rate / (100e9 / 1000))
 
 
+@pytest.mark.arch_independent
 def test_references_and_undeclared_records_have_no_row():
     rows = roofline.roofline_rows([_record(impl="scipy"), _record(impl="scipy-f32"), _record(suite="nosuchsuite")],
                                   HOST)
     assert rows == []
 
 
+@pytest.mark.arch_independent
 def test_one_thread_bandwidth_when_all_cores_not_measured_and_no_roof_without_limits():
     host = {**HOST, "memory_bandwidth_all_cores_gbs": None}
     (row,) = roofline.roofline_rows([_record()], host, work_of=_work(10, 1))
@@ -57,6 +60,7 @@ def test_one_thread_bandwidth_when_all_cores_not_measured_and_no_roof_without_li
     assert "| – | – |" in roofline.roofline_table([_record()], bare, work_of=_work(10, 1))
 
 
+@pytest.mark.arch_independent
 def test_vibration_declaration():
     r = _record(items=64)
     w = vibration.roofline_work(r)
@@ -74,6 +78,7 @@ def test_vibration_declaration():
     assert vibration.roofline_work(_record(kernel="WholeArrayFeature")) is None
 
 
+@pytest.mark.arch_independent
 def test_performance_page_has_the_roofline():
     ours = _record(median_s=0.1, items=256)
     run_doc = {"created": "2026-01-01T00:00:00Z", "command": "vibrotrack bench", "archs": ["cpu"],
@@ -89,6 +94,7 @@ def test_performance_page_has_the_roofline():
     assert row["fraction"] == pytest.approx(256 * 512 * 512 / 0.1 / min(8e9 / row["bytes"], 100e9 / row["ops"]))
 
 
+@pytest.mark.arch_independent
 def test_merged_runs_take_each_suites_limits_from_its_own_run():
     """Two runs on one host measured its bandwidth differently: each suite's fraction is of the limits
     measured beside it, not of the other run's."""
@@ -126,6 +132,7 @@ def test_declared_state_is_the_kernels_state(taichi_arch):
         assert nbytes / (st["G"] * st["L"]) == vibration.state_bytes(np.dtype(dtype).itemsize, 2, 18, 72)
 
 
+@pytest.mark.arch_independent
 def test_nominal_peak_counts_zen1_as_128_bit():
     avx2 = ["sse4_2", "avx", "avx2", "fma"]
     assert host.nominal_peak(avx2, 2, "2000", "AuthenticAMD", "25", "1") == 128.0  # Zen 3: 8 lanes
@@ -135,6 +142,7 @@ def test_nominal_peak_counts_zen1_as_128_bit():
     assert host.nominal_peak(avx2, 2, None) is None
 
 
+@pytest.mark.arch_independent
 def test_correlation_work_follows_the_method():
     """The FFT path's operations are its transforms' (they do not grow with the template), the
     direct path's the direct sum's; at 640x480 a frame's transforms are N0 x N1 = 512 x 384."""

@@ -204,6 +204,9 @@ def test_frames_of_4_and_32_kib_multiples_and_chunked(arch, H, W, padded):
     # pages, whose reads of one group from frame after frame would share a few TLB sets: the
     # chunk is copied into padded rows (kept for the next chunks, longer or shorter); 151x217 is
     # 32,767 pixels, whose last group is padded too, in the same copy
+    if padded and arch != "cpu":
+        # other archs have no padded copy: their chunking is checked at 64x64 (13 s a size on lavapipe)
+        pytest.skip("the padded-rows copy is the CPU kernel's")
     frames = scene(T=200, H=H, W=W, freqs=((F0, (20, 40, 10, 30)),))
     feat = kernels.VibrationFeature(SOS2, (H, W), 18, 72, 30, 0.5, settle=30)
     whole = feat.process(frames, maps=[199])

@@ -10,6 +10,9 @@ import pytest
 from vibrotrack import kernels
 from vibrotrack.kernels import reference
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 ROOT = Path(kernels.__file__).parent
 PACKAGE = "vibrotrack.kernels"
 FAMILIES = ("_vibration", "_correlation", "_acoustic")

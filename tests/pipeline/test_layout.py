@@ -13,6 +13,11 @@ import ast
 import importlib
 from pathlib import Path
 
+import pytest
+
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 ROOT = Path(__file__).resolve().parents[2]
 #: source folder -> package name
 PACKAGES = {"kernels": "vibrotrack.kernels", "pipeline": "vibrotrack.pipeline"}

@@ -7,6 +7,9 @@ import pytest
 from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.parameters import Parameter, box, flag, integer, integers, names, number, parse_parameters
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 
 @pytest.mark.parametrize("convert, text, value", [
     (number, "2.5", 2.5), (integer, "12", 12), (integer, "12.0", 12), (flag, "yes", True), (flag, "0", False),

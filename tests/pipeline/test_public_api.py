@@ -5,6 +5,9 @@ import inspect
 
 import pytest
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 #: Packages whose ``__all__`` is the documented API (each name loaded lazily from a submodule).
 PACKAGES = ["vibrotrack.kernels", "vibrotrack.pipeline", "vibrotrack.pipeline.io", "vibrotrack.pipeline.vibration",
             "vibrotrack.pipeline.fusion", "vibrotrack.pipeline.acoustic", "vibrotrack.pipeline.scaleout",

@@ -126,6 +126,7 @@ def test_d1_killed_rerun_keeps_the_earlier_result(clip, tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- D2
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("option", ["--t0", "--dtf"])
 def test_d2_window_longer_than_the_clip_is_refused_at_once(clip, tmp_path, capsys, option):
     rc, _, err = run_cli(["locate", clip, *P, option, "5", "--out", tmp_path / "x"], capsys)
@@ -246,6 +247,7 @@ def test_d4_real_full_tmpfs(clip, tmp_path, capsys):
 CIHX_TAGS = ["recordRate", "totalFrame", "width", "height", "type", "bit", "depth", "side"]
 
 
+@pytest.mark.arch_independent
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(tag=st.sampled_from(CIHX_TAGS),
        value=st.one_of(st.integers(-10 ** 12, 10 ** 12).map(str), st.text(alphabet="abc019.-eE ", max_size=8),
@@ -311,6 +313,7 @@ def test_d8_nan_frame_keeps_the_frames_before_it(tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- D9
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("fps, words", [(np.array("2000"), "member 'fps' must be one number"),
                                         (np.array([1000.0, 2000.0]), "must be one number (frames per second); "
                                                                      "got float64 of shape (2,)")])
@@ -333,6 +336,7 @@ def test_d9_video_fps_zero_and_huge_float_frames(clip, tmp_path, capsys):
 
 
 # --------------------------------------------------------------------------- D10
+@pytest.mark.arch_independent
 def test_d10_unreachable_scheduler_fails_fast_and_writes_nothing(clip, tmp_path):
     pytest.importorskip("distributed")
     from vibrotrack.pipeline.scaleout.batch import run_batch
@@ -345,6 +349,7 @@ def test_d10_unreachable_scheduler_fails_fast_and_writes_nothing(clip, tmp_path)
 
 
 # --------------------------------------------------------------------------- D11
+@pytest.mark.arch_independent
 def test_d11_resume_clears_partial_debris_and_fills_skipped_rows(tmp_path):
     from vibrotrack.pipeline.scaleout.batch import PARTIAL_DIR, run_batch
 
@@ -414,6 +419,7 @@ def _acoustic(d, signals, out, capsys):
                     "8192", "--image-size", "160x120", "--grid", "6x8", "--reference", "--out", out], capsys)
 
 
+@pytest.mark.arch_independent
 def test_acoustic_nan_samples_and_channel_mismatch_keep_earlier_maps(array_recording, capsys):
     d, sig = array_recording
     assert _acoustic(d, "s.npy", d / "maps.npy", capsys)[0] == 0

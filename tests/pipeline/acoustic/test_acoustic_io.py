@@ -11,6 +11,7 @@ from vibrotrack.pipeline.errors import InputError
 
 
 # ---------------------------------------------------------------- geometry
+@pytest.mark.arch_independent
 def test_read_acoular_bundled_geometry_matches_acoular():
     ac = pytest.importorskip("acoular")
     import os
@@ -23,6 +24,7 @@ def test_read_acoular_bundled_geometry_matches_acoular():
     assert A.iit_like_geometry().shape == (128, 3)
 
 
+@pytest.mark.arch_independent
 def test_geometry_roundtrip_and_errors(tmp_path, rng):
     pos = rng.uniform(-0.3, 0.3, (9, 3))
     p = A.write_geometry(tmp_path / "g.xml", pos)
@@ -39,6 +41,7 @@ def test_geometry_roundtrip_and_errors(tmp_path, rng):
 
 
 # ---------------------------------------------------------------- signals
+@pytest.mark.arch_independent
 def test_read_wav_int16_and_float(tmp_path, rng):
     x = (rng.standard_normal((500, 4)) * 5000).astype(np.int16)
     wavfile.write(tmp_path / "a.wav", 16000, x)
@@ -53,6 +56,7 @@ def test_read_wav_int16_and_float(tmp_path, rng):
         A.read_signals(tmp_path / "b.wav", sample_rate=16000)
 
 
+@pytest.mark.arch_independent
 def test_read_npy_needs_rate(tmp_path, rng):
     x = rng.standard_normal((64, 5)).astype(np.float32)
     np.save(tmp_path / "s.npy", x)
@@ -71,6 +75,7 @@ def _write_acoular_h5(path, data, rate):
     return path
 
 
+@pytest.mark.arch_independent
 def test_read_acoular_h5_matches_acoular(tmp_path, rng):
     ac = pytest.importorskip("acoular")
     pytest.importorskip("h5py", reason="h5py (the `acoustic` extra) reads HDF5 time data")
@@ -86,6 +91,7 @@ def test_read_acoular_h5_matches_acoular(tmp_path, rng):
         A.read_signals(path, sample_rate=48000)
 
 
+@pytest.mark.arch_independent
 def test_read_h5_errors(tmp_path):
     h5py = pytest.importorskip("h5py", reason="h5py (the `acoustic` extra) reads HDF5 time data")
     with h5py.File(tmp_path / "other.h5", "w") as f:
@@ -106,6 +112,7 @@ def test_read_h5_errors(tmp_path):
         A.read_signals(tmp_path / "junk.h5")
 
 
+@pytest.mark.arch_independent
 def test_read_iit_dc_frames_column_major(tmp_path, rng):
     """Each ``A_%06d.dc`` is int32 128 x 1024 column-major: value (mic i, sample j) at i + 128 j."""
     mats = [rng.integers(-2 ** 20, 2 ** 20, (128, 1024), dtype=np.int32) for _ in range(3)]
@@ -122,6 +129,7 @@ def test_read_iit_dc_frames_column_major(tmp_path, rng):
 
 
 # ---------------------------------------------------------------- camera
+@pytest.mark.arch_independent
 def test_camera_grid_registers_with_pixels():
     cam = A.PinholeCamera(640, 480, hfov=60.0, offset=(0.05, -0.02, 0.0))
     grid = A.focus_grid(cam, (60, 80), 3.0)
@@ -137,6 +145,7 @@ def test_camera_grid_registers_with_pixels():
     np.testing.assert_allclose(ang[1] - ang[0], 60.0, atol=0.1)
 
 
+@pytest.mark.arch_independent
 def test_camera_bad_input():
     with pytest.raises(InputError, match="hfov"):
         A.PinholeCamera(640, 480, hfov=190)
@@ -187,6 +196,7 @@ def test_cli_acoustic_writes_kernel_maps(recording, arch, signals):
         assert np.unravel_index(np.argmax(m), m.shape) == (2, 6)
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("extra,message", [
     (["--sample-rate", "8192", "--geometry", "64"], "channels but the geometry has 64"),
     ([], "no sample rate"),
@@ -205,6 +215,7 @@ def test_cli_acoustic_bad_input(recording, capsys, extra, message):
     assert not (d / "x.npy").exists()
 
 
+@pytest.mark.arch_independent
 def test_kernel_names_exported():
     assert kernels.Beamformer.__module__.endswith("_acoustic.beamform")
     assert kernels.reference.Beamformer.__module__.endswith("_acoustic.reference")

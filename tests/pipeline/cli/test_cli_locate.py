@@ -26,6 +26,7 @@ def run_cli(argv, capsys):
     return rc, cap.out, cap.err
 
 
+@pytest.mark.arch_independent
 def test_synth_fan_writes_frames_truth_params_deterministically(fan_npy, tmp_path, capsys):
     a = np.load(fan_npy)
     assert a.shape == (260, 48, 64) and a.dtype == np.uint8
@@ -39,6 +40,7 @@ def test_synth_fan_writes_frames_truth_params_deterministically(fan_npy, tmp_pat
     np.testing.assert_array_equal(np.load(tmp_path / "again.npy"), a)
 
 
+@pytest.mark.arch_independent
 def test_synth_multicopter(tmp_path, capsys):
     rc, out, _ = run_cli(["synth", "multicopter", "--out", tmp_path / "mc.npy", "--size", "64x96", "--frames", "30",
                           "--people", "2"], capsys)
@@ -172,6 +174,7 @@ def test_demo(tmp_path, capsys):
     assert "wrote" in out and "first result (256 frames) after" in out
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("argv, words", [
     (["fan", "--out", "x.avi", "--frames", "4"], "out_npy must end in .npy"),
     (["fan", "--out", "x.npy", "--frames", "4", "--tilt", "100"], "tilt must be within 0..90"),

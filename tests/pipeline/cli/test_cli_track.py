@@ -112,6 +112,7 @@ def test_track_paper_options_under_the_adaptive_rule(seq, tmp_path, capsys):
     assert _track(seq, tmp_path / "d", "--no-gate", "--fusion", "paper") == 0
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("tracker", ["vpf", "camshift"])
 def test_track_baselines(seq, tmp_path, tracker):
     out = tmp_path / tracker
@@ -122,6 +123,7 @@ def test_track_baselines(seq, tmp_path, tracker):
         assert next(csv.reader(f)) == ["frame", "time", "x", "y", "w", "h", "score"]
 
 
+@pytest.mark.arch_independent
 def test_track_acoustic_only_modality(seq, tmp_path):
     out = tmp_path / "ac"
     assert _track(seq, out, "--modalities", "acoustic", "--groundtruth", str(seq / "groundtruth.txt")) == 0
@@ -137,12 +139,14 @@ def _bad(capsys, argv, msg):
     assert msg in err, err
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("init, msg", [("6,12,0,8", "empty"), ("200,200,10,8", "outside"), ("1,2,3", "four numbers"),
                                        ("a,b,c,d", "four numbers")])
 def test_bad_init(seq, tmp_path, capsys, init, msg):
     _bad(capsys, ["track", "--visible", str(seq / "visible.npy"), "--init", init, "--out", str(tmp_path / "o")], msg)
 
 
+@pytest.mark.arch_independent
 def test_bad_inputs(seq, tmp_path, capsys):
     vis = str(seq / "visible.npy")
     base = ["track", "--visible", vis, "--init", "6,12,10,8", "--out", str(tmp_path / "o")]

@@ -62,12 +62,14 @@ def _err(boxes, truth):
 
 
 # --------------------------------------------------------------------------- motion model
+@pytest.mark.arch_independent
 def test_chi2_gate_two_dof():
     assert chi2_gate(0.99) == pytest.approx(9.2103, abs=1e-4)
     with pytest.raises(ValueError):
         chi2_gate(1.0)
 
 
+@pytest.mark.arch_independent
 def test_constant_velocity_learns_velocity_and_coasts_with_decay():
     kf = ConstantVelocity(0, 0, acceleration=0.1, velocity_std=3.0, velocity_decay=0.5)
     for t in range(1, 10):
@@ -86,6 +88,7 @@ def test_constant_velocity_learns_velocity_and_coasts_with_decay():
 
 
 # --------------------------------------------------------------------------- candidates
+@pytest.mark.arch_independent
 def test_surface_peaks_finds_two_lobes_and_skips_flanks():
     yy, xx = np.mgrid[:40, :50]
     s = (np.exp(-((xx - 10) ** 2 + (yy - 12) ** 2) / 20.0) + 0.7 * np.exp(-((xx - 38) ** 2 + (yy - 30) ** 2) / 20.0))
@@ -96,6 +99,7 @@ def test_surface_peaks_finds_two_lobes_and_skips_flanks():
 
 
 # --------------------------------------------------------------------------- properties
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_weights_in_unit_interval_sum_to_one(seed):
     streams, truth = _streams(seed=seed, silent=range(5, 9), occluded=range(9, 12), second=range(6, 8))
@@ -110,6 +114,7 @@ def test_weights_in_unit_interval_sum_to_one(seed):
             assert m.terms["confidence"] == pytest.approx(np.prod([m.terms[k] for k in TERMS]))
 
 
+@pytest.mark.arch_independent
 def test_silence_gives_acoustic_weight_zero():
     silent = range(6, 12)
     streams, truth = _streams(silent=silent)
@@ -122,6 +127,7 @@ def test_silence_gives_acoustic_weight_zero():
     assert _err(boxes, truth).max() <= 1.5
 
 
+@pytest.mark.arch_independent
 def test_pure_noise_modality_is_ignored():
     streams, truth = _streams(T=16)
     r = np.random.default_rng(9)
@@ -135,6 +141,7 @@ def test_pure_noise_modality_is_ignored():
     assert np.abs(boxes - ref_boxes).max() <= 1.0
 
 
+@pytest.mark.arch_independent
 def test_occlusion_and_silence_together_coast_on_the_motion_model():
     gap = range(8, 12)
     streams, truth = _streams(T=18, silent=gap, occluded=gap)
@@ -146,6 +153,7 @@ def test_occlusion_and_silence_together_coast_on_the_motion_model():
     assert _err(_run(paper, streams)[1], truth)[list(gap)].max() > 4.0
 
 
+@pytest.mark.arch_independent
 def test_second_source_is_not_followed():
     streams, truth = _streams(T=16, silent=range(6, 10), second=range(6, 10))
     steps, boxes = _run(_adaptive(streams, truth), streams)
@@ -153,6 +161,7 @@ def test_second_source_is_not_followed():
     assert all(steps[t].weights[1] < 0.02 for t in range(6, 10))
 
 
+@pytest.mark.arch_independent
 def test_lost_track_is_reacquired_elsewhere():
     T = 40
     streams, truth = _streams(T=T, speed=(1.0, 0.0))
@@ -204,6 +213,7 @@ def _video_error(steps, truth):
     return np.hypot(*(video - truth[:, :2]).T)
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_a_template_of_background_does_not_lead_the_track_from_the_first_frame(seed):
     """The target moves off from frame 1, and the template, mostly background, stays behind. Its
@@ -220,6 +230,7 @@ def test_a_template_of_background_does_not_lead_the_track_from_the_first_frame(s
     assert _err(boxes, truth).max() > 6.0
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("seed", [0, 1])
 def test_track_continues_from_the_modality_that_kept_the_target(seed):
     """The target sits still for 8 frames, long enough for the video to show a scatter of a fraction
@@ -252,6 +263,7 @@ def _decoy_frames(decoy_from):
     return vis, np.array([[8, 20, BW, BH], [30, 26, BW, BH]], np.float64)
 
 
+@pytest.mark.arch_independent
 def test_a_look_alike_that_stood_there_in_the_first_frame_shows_nothing_new():
     """The video's evidence in the contest (``_point_evidence``): the target was in the first box at
     frame 0, so a copy that already stood elsewhere then is a decoy of the scene, and where it still
@@ -294,6 +306,7 @@ def test_window_of_the_surface_equals_that_part_of_the_whole_surface():
             tr.match(streams["visible"][1], (60, 0, 30, 10))
 
 
+@pytest.mark.arch_independent
 def test_search_window_is_used_while_tracking_and_agrees_with_the_whole_frame():
     streams, truth = _streams(T=16)
     fz = _adaptive(streams, truth)
@@ -312,6 +325,7 @@ def test_search_window_is_used_while_tracking_and_agrees_with_the_whole_frame():
         AdaptiveParameters(search_boxes=-1)
 
 
+@pytest.mark.arch_independent
 def test_template_stays_blended_with_the_anchor():
     streams, truth = _streams(T=14)
     fz = _adaptive(streams, truth, adaptive={"template_rate": 1.0, "anchor_weight": 0.5, "scale_step": 0})
@@ -367,6 +381,7 @@ def _stress(condition, tmp_path, seed):
     return load_sequence(tmp_path / condition)
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("condition", ["pauses", "second-source", "crossing", "occlusion", "decoy", "approach",
                                        "calibration"])
 def test_stress_condition_adaptive_not_worse_than_best_modality(condition, tmp_path):
@@ -382,6 +397,7 @@ def test_stress_condition_adaptive_not_worse_than_best_modality(condition, tmp_p
     assert m["adaptive"].mean_rspev <= best_r + 2.0, summary
 
 
+@pytest.mark.arch_independent
 def test_stress_sequences_are_deterministic_and_the_approach_grows(tmp_path):
     from vibrotrack.pipeline.synth.stress import make_stress_sequence
 
@@ -394,6 +410,7 @@ def test_stress_sequences_are_deterministic_and_the_approach_grows(tmp_path):
     assert math.isclose(a["meta"]["fps_visible"], 24.0)
 
 
+@pytest.mark.arch_independent
 def test_goals_table_verdicts():
     from vibrotrack.pipeline.fusion.evaluate import goals_table
 
@@ -429,6 +446,7 @@ def _jittered_acoustic(streams, truth, sigma, seed=3, shift=None):
     return {"visible": streams["visible"], "acoustic": ac}
 
 
+@pytest.mark.arch_independent
 def test_measurement_scatter_is_learnt_from_the_innovations():
     streams, truth = _streams(T=40, speed=(1.0, 0.25))
     sigma = 2.0
@@ -442,6 +460,7 @@ def test_measurement_scatter_is_learnt_from_the_innovations():
     assert v_vis < 1.0 < v_ac
 
 
+@pytest.mark.arch_independent
 def test_a_modality_a_few_pixels_off_the_target_is_not_averaged_in():
     streams, truth = _streams(T=24, speed=(1.0, 0.25))
     moved = (18, 19, 20)
@@ -453,6 +472,7 @@ def test_a_modality_a_few_pixels_off_the_target_is_not_averaged_in():
     assert (w[list(moved), 0] == 1.0).all()
 
 
+@pytest.mark.arch_independent
 def test_weights_figure_shows_the_terms(tmp_path):
     import matplotlib.image as mpimg
 
@@ -467,6 +487,7 @@ def test_weights_figure_shows_the_terms(tmp_path):
     assert mpimg.imread(why).shape[0] > 1.8 * mpimg.imread(plain).shape[0]  # one panel per modality below
 
 
+@pytest.mark.arch_independent
 def test_scale_estimation_is_off_by_default_and_follows_an_approach_when_on(tmp_path):
     from vibrotrack.pipeline.fusion.trackers import FusionTracker
 
@@ -514,6 +535,7 @@ def _lookalike_streams(seed, T=40, speed=1.0, loudness=(0.2, 1.0), noise=0.15):
     return {"visible": vis, "acoustic": ac}, np.tile([tx, ty, bw, bh], (T, 1)).astype(np.float64)
 
 
+@pytest.mark.arch_independent
 def test_a_track_led_away_by_a_look_alike_returns_to_the_sound():
     """The test between the fused track and the acoustic's own track (``_contest``): frame after
     frame the sound is at the target and the video sees a face at both places, so the evidence adds
@@ -535,6 +557,7 @@ def test_a_track_led_away_by_a_look_alike_returns_to_the_sound():
     assert reported >= 3
 
 
+@pytest.mark.arch_independent
 def test_a_contest_needs_accumulated_odds():
     with pytest.raises(ValueError, match="contest_odds"):
         AdaptiveParameters(contest_odds=1.0)

@@ -15,6 +15,7 @@ def _maps(T=5, h=6, w=8, seed=0):
     return np.random.default_rng(seed).random((T, h, w)).astype(np.float32)
 
 
+@pytest.mark.arch_independent
 def test_reduce_bands():
     a = np.random.default_rng(1).random((3, 4, 5, 7))
     np.testing.assert_allclose(reduce_bands(a), a.sum(axis=-1).astype(np.float32), rtol=1e-6)
@@ -30,6 +31,7 @@ def test_reduce_bands():
         reduce_bands(np.full((2, 3, 3), np.nan))
 
 
+@pytest.mark.arch_independent
 def test_flip_maps():
     m = _maps()
     np.testing.assert_array_equal(flip_maps(m, "lr"), m[:, :, ::-1])
@@ -39,6 +41,7 @@ def test_flip_maps():
         flip_maps(m, "diagonal")
 
 
+@pytest.mark.arch_independent
 def test_load_npy_npz(tmp_path):
     m = _maps()
     np.save(tmp_path / "a.npy", m)
@@ -59,6 +62,7 @@ def test_load_npy_npz(tmp_path):
     np.testing.assert_array_equal(load_maps(tmp_path / "a.npy", flip="lr").maps, m[:, :, ::-1])
 
 
+@pytest.mark.arch_independent
 def test_load_errors(tmp_path):
     with pytest.raises(InputError, match="does not exist"):
         load_maps(tmp_path / "missing.npy")
@@ -82,6 +86,7 @@ def _write_iit(folder, T=3, key="Beam", h=6, w=8, bands=5, seed=0):
     return np.stack(data)
 
 
+@pytest.mark.arch_independent
 def test_iit_layout_beam_sum_and_flip(tmp_path):
     data = _write_iit(tmp_path / "seq", T=11)  # Data_10.mat, Data_11.mat must sort after Data_2.mat
     assert is_iit_folder(tmp_path / "seq")
@@ -93,6 +98,7 @@ def test_iit_layout_beam_sum_and_flip(tmp_path):
     np.testing.assert_allclose(kept.maps, data.sum(-1), rtol=1e-5)
 
 
+@pytest.mark.arch_independent
 def test_iit_layout_mfcc_uses_energy_coefficient(tmp_path):
     data = _write_iit(tmp_path / "seq", T=2, key="MFCC", bands=12)
     s = load_maps(tmp_path / "seq", flip="none")
@@ -102,6 +108,7 @@ def test_iit_layout_mfcc_uses_energy_coefficient(tmp_path):
         load_maps(tmp_path / "seq", key="Beam")
 
 
+@pytest.mark.arch_independent
 def test_iit_visible_frames_readable_from_same_folder(tmp_path):
     from vibrotrack.pipeline.io.sources import open_source
 
@@ -112,6 +119,7 @@ def test_iit_visible_frames_readable_from_same_folder(tmp_path):
     assert frames[2, 0, 0, 0] == 30
 
 
+@pytest.mark.arch_independent
 def test_aligned_space_and_linear_time():
     m = _maps(T=5, h=6, w=8)
     al = AlignedStream(MapStream(m, fps=12.0), (48, 64), n_frames=10, fps=30.0)
@@ -129,12 +137,14 @@ def test_aligned_space_and_linear_time():
         al.frame(10)
 
 
+@pytest.mark.arch_independent
 def test_aligned_one_to_one_without_fps_and_same_grid():
     m = _maps(T=4, h=48, w=64)
     al = AlignedStream(MapStream(m), (48, 64), n_frames=4)
     np.testing.assert_array_equal(al.frame(3), m[3])
 
 
+@pytest.mark.arch_independent
 def test_aligned_errors():
     m = _maps(T=5, h=6, w=8)
     with pytest.raises(InputError, match="aspect"):
@@ -165,6 +175,7 @@ def test_vibration_maps_from_localizer():
         vibration_maps(frames, loc, which="X")
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("scale", [3e37, 1e-30])
 def test_maps_of_extreme_magnitude_are_scaled_to_a_peak_of_one(scale):
     rng = np.random.default_rng(3)

@@ -7,6 +7,9 @@ from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.fusion.metrics import PRECISION_THRESHOLDS, SUCCESS_THRESHOLDS, box_metrics
 from vibrotrack.pipeline.io.boxes import read_boxes, write_boxes
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 
 def test_hand_computed_boxes():
     gt = [[5, 5, 10, 10], [0, 0, 20, 10], [100, 100, 10, 10], [2, 3, 4, 5]]

@@ -96,6 +96,7 @@ def stored():
         return dict(z)
 
 
+@pytest.mark.arch_independent
 def test_fixture_scene_is_the_stored_one(stored):
     vis, ac, box = scene()
     np.testing.assert_array_equal(stored["visible"], vis)
@@ -103,6 +104,7 @@ def test_fixture_scene_is_the_stored_one(stored):
     np.testing.assert_array_equal(stored["box"], box)
 
 
+@pytest.mark.arch_independent
 def test_fixture_exercises_the_gate(stored):
     # the gate fires on both modalities somewhere, otherwise the comparison would miss that branch
     gated = stored["reference/paper/mods"][..., 5]

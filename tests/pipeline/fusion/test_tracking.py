@@ -67,6 +67,7 @@ def _run(tracker, streams):
 
 
 # --------------------------------------------------------------------------- fusion weights
+@pytest.mark.arch_independent
 def test_weights_paper_two_modality_formula():
     s_vi, s_ai, sd_vi, sd_ai = 0.9, 0.6, 0.2, 0.1
     sigma = sd_vi / (sd_vi + sd_ai)  # paper eq. (6)
@@ -76,6 +77,7 @@ def test_weights_paper_two_modality_formula():
     np.testing.assert_allclose(w, [w_vi, 1 - w_vi], rtol=1e-12)
 
 
+@pytest.mark.arch_independent
 def test_weights_n_modalities_hand_computed():
     w = fusion_weights([0.1, 0.2, 0.3], [0.5, -0.2, 0.4])  # negative score counts as 0
     np.testing.assert_allclose(w, [0.05 / 0.17, 0.0, 0.12 / 0.17], rtol=1e-12)
@@ -84,16 +86,19 @@ def test_weights_n_modalities_hand_computed():
     np.testing.assert_allclose(w2, [[0.05 / 0.17, 0.0, 0.12 / 0.17], [1 / 3, 1 / 3, 1 / 3]], rtol=1e-12)
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("stds, scores", [([0, 0], [0.5, 0.9]), ([0.3, 0.2], [0, 0]), ([0.3, 0.2], [-0.4, -1]),
                                           ([0, 0], [0, 0])])
 def test_weights_zero_denominator_equal(stds, scores):
     np.testing.assert_array_equal(fusion_weights(stds, scores), [0.5, 0.5])
 
 
+@pytest.mark.arch_independent
 def test_weights_one_flat_surface_gets_zero():
     np.testing.assert_allclose(fusion_weights([0.2, 0.0], [0.9, 0.0]), [1.0, 0.0])
 
 
+@pytest.mark.arch_independent
 @settings(max_examples=200, deadline=None)
 @given(st.lists(st.tuples(st.floats(0, 1e3, allow_subnormal=True), st.floats(-1, 1)), min_size=1, max_size=6))
 def test_weights_properties(pairs):
@@ -104,6 +109,7 @@ def test_weights_properties(pairs):
     assert w.sum() == pytest.approx(1.0, abs=1e-12)
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("stds, scores, msg", [([0.1, np.nan], [0.5, 0.5], "finite"), ([-0.1, 0.1], [1, 1], ">= 0"),
                                                ([0.1], [0.1, 0.2], "same shape"), ([], [], "at least one")])
 def test_weights_bad_input(stds, scores, msg):
@@ -287,6 +293,7 @@ def test_fusion_bad_inputs():
         FusionTracker({}, truth[0])
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("box, msg", [((5, 5, 0, 4), "empty"), ((5, 5, -3, 4), "empty"), ((100, 5, 10, 10), "outside"),
                                       ((-20, -20, 10, 10), "outside"), ((1, 2, 3), "four numbers"),
                                       ((np.nan, 1, 2, 3), "finite")])
@@ -295,11 +302,13 @@ def test_check_box_bad(box, msg):
         check_box(box, (H, W))
 
 
+@pytest.mark.arch_independent
 def test_check_box_clips_partly_outside():
     assert check_box((-3, 40, 10, 20), (H, W)) == (0, 40, 7, 8)
 
 
 # --------------------------------------------------------------------------- baselines
+@pytest.mark.arch_independent
 def test_vpf_tracks_and_is_deterministic():
     r = np.random.default_rng(0)
     T = 10
@@ -321,6 +330,7 @@ def test_vpf_tracks_and_is_deterministic():
     assert not np.array_equal(other, runs[0])
 
 
+@pytest.mark.arch_independent
 def test_vpf_histograms_match_opencv_bhattacharyya():
     import cv2
 
@@ -350,6 +360,7 @@ def test_opencv_and_template_baselines_run(name):
         np.testing.assert_array_equal(boxes, truth)
 
 
+@pytest.mark.arch_independent
 def test_make_tracker_errors():
     vis, _, truth = _scene(T=1)
     with pytest.raises(InputError, match="unknown tracker"):

@@ -17,6 +17,9 @@ from vibrotrack.pipeline.io.cfa import mosaic
 from vibrotrack.pipeline.io.cine import LINLUT, CineFile, CineTimestampWarning, unpack10
 from vibrotrack.pipeline.io.sources import CineSource, luminance, open_source
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 CINE = os.path.join(os.path.dirname(__file__), "..", "..", "data", "realdata", "data_small_cine.cine")
 
 

@@ -13,6 +13,9 @@ from vibrotrack.pipeline.io.cine import CineTimestampWarning
 from vibrotrack.pipeline.io.inspect import describe_recording
 from vibrotrack.pipeline.vibration.spectrum import brightness_spectrum, suggest_band
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 DATA = os.path.join(os.path.dirname(__file__), "..", "..", "data", "realdata")
 BEAM = os.path.join(DATA, "data_showcase.cih")
 CINE = os.path.join(DATA, "data_small_cine.cine")

@@ -19,6 +19,7 @@ from vibrotrack.pipeline.io.sources import MrawSource, luminance, open_source
 BEAM = os.path.join(os.path.dirname(__file__), "..", "..", "data", "realdata", "data_showcase.cih")
 
 
+@pytest.mark.arch_independent
 def test_real_mraw_matches_pymraw_bit_exact():
     pyMRAW = pytest.importorskip("pyMRAW", reason="pyMRAW (the `test` extra) is the independent MRAW reader")
     ref, info = pyMRAW.load_video(BEAM)
@@ -31,6 +32,7 @@ def test_real_mraw_matches_pymraw_bit_exact():
     np.testing.assert_array_equal(ours, np.asarray(ref))
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("pattern", ["RGGB", "BGGR", "GRBG", "GBRG"])
 @pytest.mark.parametrize("bits,header", [(8, "cih"), (12, "cihx"), (16, "cih")])
 def test_raw_mraw_is_demosaiced_to_luminance(tmp_path, pattern, bits, header):
@@ -53,6 +55,7 @@ def test_raw_mraw_is_demosaiced_to_luminance(tmp_path, pattern, bits, header):
     np.testing.assert_allclose(colour[inner][..., 0], np.rint(y[inner] / scale).clip(0, 255), atol=1)
 
 
+@pytest.mark.arch_independent
 def test_raw_mraw_without_pattern_names_the_option(tmp_path):
     plane = np.zeros((2, 4, 4), np.uint16)
     hdr = write_mraw(tmp_path / "c", plane, 1000, bits=16, bayer="RGGB")
@@ -73,6 +76,7 @@ def _edit(hdr, key, value):
     open(hdr, "w").write("\n".join(lines) + "\n")
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("key,value,words", [
     ("EffectiveBit Depth", "0", "'EffectiveBit Depth' is 0; expected 1 to 16"),
     ("EffectiveBit Depth", "-4", "'EffectiveBit Depth' is -4"),
@@ -99,6 +103,7 @@ KEYS = ["Record Rate(fps)", "Image Width", "Image Height", "Total Frame", "Color
         "EffectiveBit Side", "Color Type", "File Format"]
 
 
+@pytest.mark.arch_independent
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(key=st.sampled_from(KEYS),
        value=st.one_of(st.integers(-10 ** 12, 10 ** 12).map(str), st.text(max_size=8), st.sampled_from(
@@ -113,6 +118,7 @@ def test_fuzzed_cih_reads_or_refuses_in_one_line(tmp_path, key, value):
         assert "\n" not in str(exc) and str(tmp_path) in str(exc)
 
 
+@pytest.mark.arch_independent
 def test_absurd_size_is_refused_at_open(tmp_path):
     hdr = write_mraw(tmp_path / "big", np.zeros((2, 4, 4), np.uint8), 1000)
     _edit(hdr, "Image Width", "100000")

@@ -11,6 +11,9 @@ from vibrotrack.pipeline.errors import InputError
 from vibrotrack.pipeline.io.mraw import pack12, read_header, unpack12, write_mraw
 from vibrotrack.pipeline.io.sources import ArraySource, LossyCodecWarning, luminance, open_source
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 T, H, W = 21, 12, 16
 
 

@@ -84,6 +84,7 @@ def test_iit_like_array(tmp_path, arch):
     assert np.load(tmp_path / "signals.npy").shape == (3 * 1024, 128)
 
 
+@pytest.mark.arch_independent
 def test_bad_kind_and_array(tmp_path):
     with pytest.raises(InputError, match="kind must be one of"):
         make_av_sequence("av-cat", tmp_path, quick=True)

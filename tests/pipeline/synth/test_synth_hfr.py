@@ -7,6 +7,9 @@ import pytest
 
 from vibrotrack.pipeline.synth.hfr import Fan, render_fan_scene, render_multicopter_scene, write_scene
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 
 def dominant_hz(series, fps):
     x = series.astype(np.float64) - series.mean()

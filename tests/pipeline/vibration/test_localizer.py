@@ -122,6 +122,7 @@ def test_source_breaking_midway_keeps_what_came_before(tmp_path):
     np.testing.assert_array_equal(e.value.result.table["frame"], np.arange(17))
 
 
+@pytest.mark.arch_independent
 @pytest.mark.parametrize("kw, words", [
     (dict(f0=990.0, half_width=20.0), "Nyquist"),
     (dict(f0=5.0, half_width=10.0), "inside (0, 1000)"),
@@ -141,6 +142,7 @@ def test_parameter_validation(kw, words):
     assert words in str(e.value)
 
 
+@pytest.mark.arch_independent
 def test_defaults_in_physical_units():
     loc = VibrationLocalizer(1000.0, 80.0, 20.0)
     assert loc.t0 == pytest.approx(1 / 80) and loc.dtf == pytest.approx(4 / 80)

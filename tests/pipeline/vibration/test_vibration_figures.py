@@ -6,6 +6,9 @@ import pytest
 from vibrotrack.pipeline.vibration.figures import (_upscaled_bgr, frame_label, panel_grid, panel_layout, trajectory,
                                                   trajectory_figsize)
 
+#: No Taichi kernel, array or process here: these tests run once, in the cpu half (tests/conftest.py).
+pytestmark = pytest.mark.arch_independent
+
 
 def _maps(H, W, n=5, seed=0):
     rng = np.random.default_rng(seed)
