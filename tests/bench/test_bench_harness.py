@@ -375,6 +375,35 @@ def test_correlation_figure(tmp_path):
 
 
 @pytest.mark.arch_independent
+@pytest.mark.parametrize("lo, hi, expected", [
+    (1.0, 1e6, ["1", "10", "100", "1k", "10k", "100k", "1M"]),  # decades only: minor ticks unlabelled
+    (141.0, 145.0, None),  # within a decade (one size): minor ticks labelled, each its own number
+])
+def test_throughput_axes_are_labelled_in_plain_numbers(lo, hi, expected):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([10, 20], [lo, hi])
+    ax.set_yscale("log")
+    ax.set_ylim(lo, hi)
+    ax.yaxis.set_major_formatter(plots._plain_log_formatter())
+    ax.yaxis.set_minor_formatter(plots._plain_log_formatter())
+    fig.canvas.draw()
+    labels = [t.get_text() for t in ax.get_yticklabels(minor=False) + ax.get_yticklabels(minor=True)
+              if t.get_text() and lo <= t.get_position()[1] <= hi]
+    plt.close(fig)
+    assert not any("$" in t or "e+" in t for t in labels), labels  # no mathtext, no exponents
+    if expected is not None:
+        assert labels == expected
+    else:
+        assert len(labels) >= 3 and len(set(labels)) == len(labels), labels
+        assert all(lo <= float(t) <= hi for t in labels), labels
+
+
+@pytest.mark.arch_independent
 def test_vibration_peer_computes_the_feature_of_the_twin():
     """The whole-array float32 peer times the same work as the streaming twin: same K and G maps,
     and the same detections once the twin's warm-up is over, across chunks."""
