@@ -64,6 +64,8 @@ def _arch_unavailable_reason():
 
 #: Why the halves other than the cpu one skip ``arch_independent`` tests.
 ONCE_REASON = "arch-independent (launches no Taichi kernel, starts no process): runs once, in the cpu half"
+#: Whether this run skips them: on an arch other than the CPU that starts here.
+_SKIP_ARCH_INDEPENDENT = pytest.StashKey[bool]()
 
 
 def pytest_configure(config):
@@ -78,16 +80,20 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
     reason = _arch_unavailable_reason()
     if reason is None:
-        if ARCH != "cpu":
-            for item in items:
-                if item.get_closest_marker("arch_independent") is not None:
-                    item.add_marker(pytest.mark.skip(reason=ONCE_REASON))
+        config.stash[_SKIP_ARCH_INDEPENDENT] = ARCH != "cpu"
         return
     if os.environ.get(REQUIRE_ENV, "").strip() not in ("", "0"):
         raise pytest.UsageError(f"{reason} ({REQUIRE_ENV} is set, so this half must run)")
     skip = pytest.mark.skip(reason=reason)
     for item in items:
         item.add_marker(skip)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    # skipped from here, not by a mark on each item, so that the summary gives them one line
+    if item.config.stash.get(_SKIP_ARCH_INDEPENDENT, False) and item.get_closest_marker("arch_independent"):
+        pytest.skip(ONCE_REASON)
 
 
 @pytest.fixture(scope="session", autouse=True)
