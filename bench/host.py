@@ -173,15 +173,18 @@ def nominal_peak(isa, cores, mhz, vendor=None, family=None, model=None):
     return round(cores * float(mhz) / 1e3 * lanes * 2 * 2, 1)
 
 
-def host_fingerprint(bandwidth=False):
+def host_fingerprint(bandwidth=False, peak=None):
     """What identifies this host's CPU and the code generator, for every result document.
 
     Parameters
     ----------
     bandwidth : bool
         Measure the roofline's limits too: copy bandwidth with one thread and with one thread per
-        core (:func:`measure_bandwidth`, ~1 s), and the vector peak (:func:`measure_vector_peak`, a
-        few seconds in a subprocess).
+        core (:func:`measure_bandwidth`, ~0.5 s), and the vector peak (:func:`measure_vector_peak`,
+        ~5 s in a subprocess on a 2-core AMD EPYC family 23).
+    peak : bool, optional
+        Whether to measure the vector peak with the bandwidth (default: ``bandwidth``); a quick run
+        of the harness leaves it out.
 
     Returns
     -------
@@ -215,7 +218,7 @@ def host_fingerprint(bandwidth=False):
         "llvm": _taichi_llvm(),
         "memory_bandwidth_gbs": measure_bandwidth() if bandwidth else None,
         "memory_bandwidth_all_cores_gbs": measure_bandwidth(threads=cores or 1) if bandwidth else None,
-        "vector_peak_gflops": measure_vector_peak() if bandwidth else None,
+        "vector_peak_gflops": measure_vector_peak() if (bandwidth if peak is None else peak) else None,
         "nominal_peak_gflops": nominal_peak(isa, cores, info.get("cpu mhz"), info.get("vendor_id"),
                                             info.get("cpu family"), info.get("model")),
         "load_average": load,

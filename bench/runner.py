@@ -10,8 +10,9 @@ writes, in the output folder,
 * ``bench.md``: Markdown tables (:mod:`vibrotrack.bench.report`);
 * ``plots/<suite>.png``: throughput against pixels (:mod:`vibrotrack.bench.plots`).
 
-The host fingerprint (:func:`vibrotrack.bench.host.host_fingerprint`, memory bandwidth included)
-is taken once per run, here, and recorded in the run document and in every suite document.
+The host fingerprint (:func:`vibrotrack.bench.host.host_fingerprint`, memory bandwidth included,
+and the vector peak but in a quick run) is taken once per run, here, and recorded in the run
+document and in every suite document.
 """
 
 from __future__ import annotations
@@ -229,7 +230,8 @@ def run(suites=None, archs=("cpu",), sizes=None, quick=False, out=None, variant_
     out = Path(out) if out else default_out(quick)
     out.mkdir(parents=True, exist_ok=True)
     docs, errors = [], []
-    fingerprint = host_fingerprint(bandwidth=True)
+    # a quick run's figures are not meaningful: it leaves out the vector peak's ~5 s probe
+    fingerprint = host_fingerprint(bandwidth=True, peak=not quick)
     host = run_host(fingerprint)
 
     def snapshot():  # the run so far, saved after every worker: an interrupted run keeps what it measured

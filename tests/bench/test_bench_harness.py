@@ -91,6 +91,7 @@ def test_suite_document_validates(quick_run, taichi_arch, suite):
     assert doc["machine"]["device"] and doc["machine"]["taichi"] and doc["machine"]["numpy"]
     fp = doc["machine"]["host"]  # the run's fingerprint, bandwidth included, in every document
     assert fp == on_disk["documents"][0]["machine"]["host"] and fp["memory_bandwidth_gbs"] > 0
+    assert fp["vector_peak_gflops"] is None  # a quick run leaves the peak's probe out
     assert fp["cores"] == os.cpu_count() and fp["taichi"] == doc["machine"]["taichi"]
     assert doc["results"], f"{suite} produced no records"
     assert f"## {suite}" in Path(paths["markdown"]).read_text()
@@ -372,6 +373,14 @@ def test_correlation_figure(tmp_path):
                                      "ms_per_item": ms, "arch": "cpu"})
     path = correlation.plot_records(rows, tmp_path / "correlation.png", "title")
     assert Path(path).stat().st_size > 10_000
+
+
+@pytest.mark.skipif(not ON_CPU, reason="the probe starts Taichi on the CPU in a subprocess: once, in the cpu half")
+def test_vector_peak_probe_measures_the_cpu():
+    """The roofline's compute roof (left out of quick runs), measured as a full run does."""
+    peak = host.measure_vector_peak()
+    assert peak is not None and peak > 0.5
+    assert host.host_fingerprint(bandwidth=True, peak=False)["vector_peak_gflops"] is None
 
 
 @pytest.mark.arch_independent
