@@ -362,6 +362,7 @@ def test_correlation_figure(tmp_path):
     from vibrotrack.bench import correlation
 
     assert plots._suite_module("correlation").plot_records is correlation.plot_records
+    assert plots._suite_module("vibration") is None  # no figure of its own: not imported to find out
     rows = []
     for size in ("160x120", "320x240"):
         for ch in (1, 3):
