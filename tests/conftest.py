@@ -158,7 +158,8 @@ class _ArchUse:
         return cls.count
 
 
-#: fixture name -> the first arch-using event of its setup, in this process
+#: id of a fixture definition -> the first arch-using event of its setup, in this process (by
+#: definition, not by name: two modules may define fixtures of one name)
 _ARCH_USING_FIXTURES = {}
 
 
@@ -167,7 +168,17 @@ def pytest_fixture_setup(fixturedef, request):
     start = _ArchUse.watch()
     yield
     if _ArchUse.count > start:
-        _ARCH_USING_FIXTURES.setdefault(fixturedef.argname, _ArchUse.first or "used the arch")
+        _ARCH_USING_FIXTURES.setdefault(id(fixturedef), _ArchUse.first or "used the arch")
+
+
+def _arch_using_fixtures(item):
+    """``[(name, event)]`` of the fixtures ``item`` uses whose setup used the arch."""
+    used = []
+    for name, defs in item._fixtureinfo.name2fixturedefs.items():
+        event = _ARCH_USING_FIXTURES.get(id(defs[-1])) if defs else None  # the definition the item sees
+        if event is not None:
+            used.append((name, event))
+    return used
 
 
 @pytest.hookimpl(wrapper=True)
@@ -178,8 +189,7 @@ def pytest_runtest_call(item):
     result = yield  # a failure of the test itself propagates from here
     if not check:
         return result
-    events = [f"its fixture {name} {_ARCH_USING_FIXTURES[name]}" for name in item.fixturenames
-              if name in _ARCH_USING_FIXTURES]
+    events = [f"its fixture {name} {event}" for name, event in _arch_using_fixtures(item)]
     if _ArchUse.count > start:
         n = _ArchUse.count - start
         events.append(f"it {_ArchUse.first or 'used the arch'} ({n} such call{'s' * (n != 1)})")
