@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import importlib
 import json
-import re
 from pathlib import Path
 
 from vibrotrack.bench.records import is_reference
@@ -58,13 +57,9 @@ def _suite_module(suite):
     """``vibrotrack.bench.<suite>`` where its source defines a suite-specific figure
     (``plot_records``), else None: the others are not imported (the vibration suite's import of
     ``scipy.signal`` alone takes ~1.3 s), as the harness finds suites by their source."""
-    from vibrotrack.bench.runner import BENCH_DIR
+    from vibrotrack.bench.runner import defines, suite_source
 
-    try:
-        text = (BENCH_DIR / f"{suite}.py").read_text(encoding="utf-8", errors="replace")
-    except OSError:
-        return None
-    if not re.search(r"^def plot_records\s*\(", text, re.M):
+    if not defines(suite_source(suite), "plot_records"):
         return None
     try:
         return importlib.import_module(f"vibrotrack.bench.{suite}")

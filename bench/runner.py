@@ -57,6 +57,19 @@ def _suite_order(name):
     return (SUITE_ORDER.index(name) if name in SUITE_ORDER else len(SUITE_ORDER), name)
 
 
+def suite_source(name):
+    """The source text of ``vibrotrack.bench.<name>``, read without importing it; None if unreadable."""
+    try:
+        return (BENCH_DIR / f"{name}.py").read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return None
+
+
+def defines(text, function):
+    """Whether module source ``text`` (None: no source) defines ``function`` at its top level."""
+    return text is not None and re.search(rf"^def {function}\s*\(", text, re.M) is not None
+
+
 def discover_suites(opt_in=True):
     """Names of the suite modules of the package (``vibrotrack.bench.NAME`` defining ``run_suite``),
     in report order. Found by their source, without importing them.
@@ -68,11 +81,8 @@ def discover_suites(opt_in=True):
         name = info.name
         if name.startswith("_") or info.ispkg:
             continue
-        try:
-            text = (BENCH_DIR / f"{name}.py").read_text(encoding="utf-8", errors="replace")
-        except OSError:
-            continue
-        if not re.search(r"^def run_suite\s*\(", text, re.M):
+        text = suite_source(name)
+        if not defines(text, "run_suite"):
             continue
         if opt_in or not re.search(r"^RUNS_BY_DEFAULT\s*=\s*False\b", text, re.M):
             found.append(name)
